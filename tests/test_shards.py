@@ -1,0 +1,48 @@
+import numpy as np
+import pytest
+
+from vgtraj.errors import InputError
+from vgtraj.shards import Clip, expand_shards, iter_clips, write_shard
+
+
+def _clip(i, t=7, h=12, w=9, truth=True):
+    rng = np.random.default_rng(i)
+    frames = rng.integers(0, 256, (t, h, w, 3), dtype=np.uint8)
+    tr = {"agent_frame": np.arange(3, dtype=np.int32), "agent_id": np.array(["a", "b", "c"])} if truth else None
+    return Clip(key=f"clip{i:04d}", frames=frames, meta={"fps": 10, "source": "test"}, truth=tr)
+
+
+def test_round_trip_is_lossless(tmp_path):
+    clips = [_clip(i) for i in range(3)] + [_clip(9, t=3, truth=False)]
+    assert write_shard(tmp_path / "clips-000000.tar", clips) == 4
+    back = list(iter_clips(tmp_path))
+    assert [c.key for c in back] == [c.key for c in clips]
+    for a, b in zip(clips, back):
+        np.testing.assert_array_equal(a.frames, b.frames)
+        assert b.meta["num_frames"] == a.num_frames and b.meta["height"] == a.height
+        if a.truth is None:
+            assert b.truth is None
+        else:
+            assert b.truth["agent_id"].tolist() == ["a", "b", "c"]
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_partial_write_leaves_no_shard(tmp_path):
+    def broken():
+        yield _clip(0)
+        raise RuntimeError("killed")
+
+    with pytest.raises(RuntimeError):
+        write_shard(tmp_path / "clips-000000.tar", broken())
+    assert not (tmp_path / "clips-000000.tar").exists()
+    with pytest.raises(InputError, match="no .tar shards"):
+        expand_shards(tmp_path)
+
+
+def test_truncated_shard_names_file(tmp_path):
+    path = tmp_path / "clips-000000.tar"
+    write_shard(path, [_clip(i) for i in range(3)])
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputError, match="clips-000000.tar"):
+        list(iter_clips(path))

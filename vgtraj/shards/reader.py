@@ -1,0 +1,105 @@
+"""Reading shards: path expansion, sample decoding, and a plain iterator over clips.
+
+Training builds its own WebDataset pipeline (node/worker splitting) and reuses :func:`decode_sample`.
+"""
+
+from __future__ import annotations
+
+import glob
+import io
+import json
+import os
+import tarfile
+from collections.abc import Iterable, Iterator
+
+import numpy as np
+import webdataset as wds
+
+from vgtraj.errors import InputError
+from vgtraj.shards.clip import Clip
+from vgtraj.shards.codec import decode_frames
+
+
+def expand_shards(specs: str | os.PathLike | Iterable[str | os.PathLike]) -> list[str]:
+    """Folders (their ``*.tar``), globs, brace patterns (``clips-{000..009}.tar``) or files -> sorted paths."""
+    if isinstance(specs, (str, os.PathLike)):
+        specs = [specs]
+    out: list[str] = []
+    for spec in specs:
+        spec = str(spec)
+        if os.path.isdir(spec):
+            found = sorted(glob.glob(os.path.join(spec, "*.tar")))
+        elif "{" in spec:
+            found = [p for p in wds.shardlists.expand_urls(spec) if os.path.exists(p)]
+        elif any(ch in spec for ch in "*?["):
+            found = sorted(glob.glob(spec))
+        elif os.path.isfile(spec):
+            found = [spec]
+        else:
+            raise InputError(spec, "no such shard file or folder")
+        if not found:
+            raise InputError(spec, "contains no .tar shards")
+        out.extend(found)
+    return out
+
+
+def decode_sample(sample: dict, source: str = "<shard>") -> Clip:
+    """A raw WebDataset sample (bytes per key) -> Clip; raises InputError naming shard and key."""
+    key = sample.get("__key__", "?")
+    where = sample.get("__url__", source)
+    try:
+        meta = json.loads(sample["meta.json"])
+        frame_keys = [k for k in sample if k.startswith("frames.")]
+        if len(frame_keys) != 1:
+            raise ValueError(f"expected one frames.* entry, found {frame_keys}")
+        frames = decode_frames(frame_keys[0], sample[frame_keys[0]], int(meta["height"]), int(meta["num_frames"]))
+        truth = None
+        if "truth.npz" in sample:
+            with np.load(io.BytesIO(sample["truth.npz"]), allow_pickle=False) as z:
+                truth = {k: z[k] for k in z.files}
+    except (KeyError, ValueError, OSError, json.JSONDecodeError) as exc:
+        raise InputError(where, f"clip {key} is unreadable: {exc}", record=key) from None
+    return Clip(key=key, frames=frames, meta=meta, truth=truth)
+
+
+def iter_clips(specs, with_frames: bool = True) -> Iterator[Clip]:
+    """Every clip in the shards, in order. ``with_frames=False`` skips frame decoding (meta/truth only)."""
+    for path in expand_shards(specs):
+        for sample in _samples(path):
+            if with_frames:
+                yield decode_sample(sample, path)
+                continue
+            try:
+                meta = json.loads(sample["meta.json"])
+            except (KeyError, json.JSONDecodeError) as exc:
+                raise InputError(path, f"clip {sample['__key__']} has no readable meta: {exc}") from None
+            empty = np.zeros((int(meta.get("num_frames", 0)), 0, 0, 3), np.uint8)
+            yield Clip(key=sample["__key__"], frames=empty, meta=meta, truth=None)
+
+
+def _samples(path: str) -> Iterator[dict]:
+    """Group tar members by key into samples, without WebDataset's pipeline machinery."""
+    try:
+        tar = tarfile.open(path, "r")
+    except tarfile.TarError as exc:
+        raise InputError(path, f"not a tar shard: {exc}") from None
+    with tar:
+        current: dict | None = None
+        try:
+            for member in tar:
+                if not member.isfile():
+                    continue
+                name = member.name
+                base = os.path.basename(name)
+                key, _, ext = base.partition(".")
+                key = os.path.join(os.path.dirname(name), key) if os.path.dirname(name) else key
+                if current is not None and current["__key__"] != key:
+                    yield current
+                    current = None
+                if current is None:
+                    current = {"__key__": key, "__url__": path}
+                current[ext] = tar.extractfile(member).read()
+        except tarfile.TarError as exc:
+            raise InputError(path, f"shard is truncated or corrupt: {exc}") from None
+        if current is not None:
+            yield current
