@@ -1,0 +1,102 @@
+"""Real-vs-generated PDFs laid out like the paper's figures, and the sweep comparison plot (matplotlib Agg).
+
+Three figures: ``static`` (sizes, min centre distance, density, unknowns), ``dynamics`` (relative speed,
+relative acceleration, min edge distance) and ``lights`` (ego speed near green / red). Each panel shows
+both PDFs on the fixed evaluation bins with the JSD and its real-vs-real floor in the title.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+FIGURES = {
+    "static": ("sizes", "min_center_distance", "density", "unknown_per_frame"),
+    "dynamics": ("rel_speed", "rel_accel", "min_edge_distance"),
+    "lights": ("ego_speed_green", "ego_speed_red"),
+}
+COLORS = {"real": "#1f77b4", "generated": "#d62728"}
+
+
+def _title(name: str, spec: dict, feature: dict | None) -> str:
+    title = spec.get("label", name)
+    if feature is None:
+        return title
+    if feature.get("jsd") is None:
+        return f"{title}\n(no comparison: {feature.get('reason') or 'no samples'})"
+    floor = feature.get("jsd_floor")
+    floor_text = f", floor {floor:.3f}" if floor is not None else ""
+    return f"{title}\nJSD {feature['jsd']:.3f}{floor_text}"
+
+
+def pdf_figure(names, pdfs: dict[str, dict], config: dict, result: dict | None = None):
+    """One row of panels; ``pdfs`` maps a label (real, generated) to binned_pdfs() output."""
+    fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 3.2), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        spec = config["features"][name]
+        for label, per_feature in pdfs.items():
+            pdf = per_feature[name]
+            if not pdf["n"]:
+                continue
+            ax.stairs(pdf["density"], pdf["edges"], label=f"{label} (n={pdf['n']})",
+                      color=COLORS.get(label), fill=label == "real", alpha=0.35 if label == "real" else 1.0,
+                      linewidth=1.6)
+        ax.set_xlabel(f"{spec.get('label', name)} ({spec.get('unit', '')})")
+        ax.set_ylabel("PDF")
+        ax.set_title(_title(name, spec, (result or {}).get("features", {}).get(name)), fontsize=9)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "no samples", ha="center", va="center", transform=ax.transAxes, color="grey")
+    fig.tight_layout()
+    return fig
+
+
+def save_figure(fig, stem: Path) -> dict[str, Path]:
+    """Write ``stem.png`` and ``stem.svg``; the caller keeps or closes the figure."""
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for ext in ("png", "svg"):
+        path = stem.with_suffix(f".{ext}")
+        tmp = path.with_name(path.stem + ".tmp." + ext)
+        fig.savefig(tmp, dpi=110)
+        tmp.replace(path)
+        paths[ext] = path
+    return paths
+
+
+def eval_figures(pdfs: dict[str, dict], config: dict, result: dict | None, out_dir: Path) -> dict[str, dict]:
+    """All three paper figures as PNG + SVG under ``out_dir``; returns {figure: {png, svg, fig}}."""
+    out = {}
+    for fig_name, names in FIGURES.items():
+        fig = pdf_figure(names, pdfs, config, result)
+        out[fig_name] = {**save_figure(fig, out_dir / fig_name), "fig": fig}
+    return out
+
+
+def sweep_figure(rows: list[dict], param: str, features, stem: Path) -> dict[str, Path]:
+    """JSD per feature (and its floor) against the swept parameter, one line per feature."""
+    rows = sorted(rows, key=lambda r: (str(type(r.get(param))), r.get(param)))
+    xs = [str(r.get(param)) for r in rows]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name in features:
+        ys = [r.get(f"{name}_jsd") for r in rows]
+        ys = [np.nan if y is None else y for y in ys]
+        if not np.all(np.isnan(ys)):
+            ax.plot(xs, ys, marker="o", label=name)
+    means = [np.nan if r.get("mean_jsd") is None else r["mean_jsd"] for r in rows]
+    ax.plot(xs, means, marker="s", color="black", linewidth=2.5, label="mean JSD")
+    floors = [np.nan if r.get("mean_jsd_floor") is None else r["mean_jsd_floor"] for r in rows]
+    ax.plot(xs, floors, linestyle="--", color="grey", label="mean floor")
+    ax.set_xlabel(param)
+    ax.set_ylabel("JSD (generated vs real)")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    paths = save_figure(fig, stem)
+    plt.close(fig)
+    return paths

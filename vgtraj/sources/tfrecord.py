@@ -1,0 +1,168 @@
+"""TFRecord framing with masked CRC-32C checks, streamed record by record (constant memory).
+
+Each record is ``uint64 length | masked crc(length) | payload | masked crc(payload)``, all little-endian
+(``shared/formats/womd.md``). CRC-32C comes from ``google-crc32c`` (hardware accelerated) when it is
+installed; otherwise from the numpy implementation below, which runs the byte-table update on
+thousands of interleaved slices of the payload at once and folds the partial CRCs together with the
+linearity of CRCs (crc(A||B) = shift(crc(A), |B|) xor crc(B) for a zero initial register).
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from collections.abc import Iterable, Iterator
+
+import numpy as np
+
+from vgtraj.errors import InputError
+
+_POLY = 0x82F63B78  # Castagnoli, reflected
+
+
+def _make_table() -> np.ndarray:
+    c = np.arange(256, dtype=np.uint32)
+    for _ in range(8):
+        c = np.where(c & 1, (c >> 1) ^ np.uint32(_POLY), c >> 1).astype(np.uint32)
+    return c
+
+
+_TABLE = _make_table()
+_TABLE_LIST = _TABLE.tolist()
+_MAX_LANES = 4096
+
+
+def _crc32c_small(data: bytes) -> int:
+    c = 0xFFFFFFFF
+    table = _TABLE_LIST
+    for b in data:
+        c = table[(c ^ b) & 0xFF] ^ (c >> 8)
+    return c ^ 0xFFFFFFFF
+
+
+def _feed(c: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """Run the byte-table update over ``columns`` [L, M]: column j is byte j of each of M slices."""
+    for col in columns:
+        c = _TABLE[(c ^ col) & 0xFF] ^ (c >> 8)
+    return c
+
+
+def _shift_tables(columns: np.ndarray) -> np.ndarray:
+    """4 x 256 lookup tables of the linear map whose images of the 32 unit registers are ``columns``."""
+    bits = (np.arange(256)[:, None] >> np.arange(8)[None, :]) & 1  # [256, 8]
+    out = np.zeros((4, 256), np.uint32)
+    for k in range(4):
+        cols = columns[8 * k : 8 * k + 8]
+        out[k] = np.bitwise_xor.reduce(np.where(bits.astype(bool), cols[None, :], np.uint32(0)), axis=1)
+    return out
+
+
+def _apply(tables: np.ndarray, r: np.ndarray) -> np.ndarray:
+    return tables[0][r & 0xFF] ^ tables[1][(r >> 8) & 0xFF] ^ tables[2][(r >> 16) & 0xFF] ^ tables[3][r >> 24]
+
+
+def crc32c_numpy(data: bytes) -> int:
+    """CRC-32C of ``data`` with numpy: O(len/lanes) vector steps instead of one Python step per byte."""
+    n = len(data)
+    lanes = 1 << max(0, min(_MAX_LANES.bit_length() - 1, (n // 256).bit_length() - 1))
+    if n < 1024 or lanes < 4:
+        return _crc32c_small(data)
+    width = -(-n // lanes)  # bytes per slice
+    pad = lanes * width - n
+    # Leading zeros do not change a zero-initialised CRC; the usual ~0 initial register equals xoring
+    # 0xFF into the first four data bytes, so every slice can start from a zero register.
+    buf = np.zeros(lanes * width, np.uint8)
+    buf[pad:] = np.frombuffer(data, np.uint8)
+    buf[pad : pad + 4] ^= 0xFF
+    columns = np.ascontiguousarray(buf.reshape(lanes, width).T).astype(np.uint32)
+    start = np.zeros(lanes + 32, np.uint32)
+    start[lanes:] = np.uint32(1) << np.arange(32, dtype=np.uint32)  # unit registers -> shift-by-width map
+    extended = np.concatenate([columns, np.zeros((width, 32), np.uint32)], axis=1)
+    state = _feed(start, extended)
+    partial, shift_cols = state[:lanes], state[lanes:]
+    while partial.size > 1:  # pairwise fold: crc(A||B) = shift_|B|(crc(A)) ^ crc(B)
+        tables = _shift_tables(shift_cols)
+        partial = _apply(tables, partial[0::2]) ^ partial[1::2]
+        shift_cols = _apply(tables, shift_cols)  # the shift doubles for the next level
+    return int(partial[0]) ^ 0xFFFFFFFF
+
+
+try:  # a well-kept C implementation, when present
+    import google_crc32c as _google_crc32c
+
+    def crc32c(data: bytes) -> int:
+        return _google_crc32c.value(bytes(data))
+
+    CRC32C_IMPL = "google-crc32c"
+except ImportError:  # pragma: no cover - depends on the environment
+    crc32c = crc32c_numpy
+    CRC32C_IMPL = "numpy"
+
+
+def masked_crc(data: bytes) -> int:
+    c = crc32c(data)
+    return (((c >> 15) | (c << 17)) + 0xA282EAD8) & 0xFFFFFFFF
+
+
+def iter_records(path: str | os.PathLike, verify: bool = True) -> Iterator[bytes]:
+    """Yield the payloads of a TFRecord file one at a time; raise InputError naming file and record.
+
+    A corrupt length header loses the framing, so nothing after it can be trusted; a corrupt payload
+    is reported the same way (the caller decides whether to skip the rest of the file).
+    """
+    size = os.path.getsize(path)
+    with open(path, "rb") as stream:
+        index = 0
+        while True:
+            offset = stream.tell()
+            header = stream.read(12)
+            if not header:
+                return
+            if len(header) < 12:
+                raise InputError(path, f"truncated record header at byte {offset} ({len(header)} of 12 bytes)",
+                                 record=index)
+            length, length_crc = struct.unpack("<QI", header)
+            if verify and masked_crc(header[:8]) != length_crc:
+                raise InputError(path, f"length CRC mismatch at byte {offset}: not a TFRecord, or the "
+                                 "length header is corrupt", record=index)
+            if offset + 16 + length > size:
+                raise InputError(path, f"truncated record: header at byte {offset} announces {length} bytes, "
+                                 f"the file ends after {size - offset - 12}", record=index)
+            payload = stream.read(length)
+            (payload_crc,) = struct.unpack("<I", stream.read(4))
+            if verify and masked_crc(payload) != payload_crc:
+                raise InputError(path, f"payload CRC mismatch ({length} bytes at byte {offset + 12}): "
+                                 "the record is corrupt", record=index)
+            yield payload
+            index += 1
+
+
+def looks_like_tfrecord(head: bytes) -> bool:
+    """True when the first 12 bytes of a file are a TFRecord length header with a valid CRC."""
+    if len(head) < 12:
+        return False
+    return masked_crc(head[:8]) == struct.unpack("<I", head[8:12])[0]
+
+
+def encode_record(payload: bytes) -> bytes:
+    header = struct.pack("<Q", len(payload))
+    return header + struct.pack("<I", masked_crc(header)) + payload + struct.pack("<I", masked_crc(payload))
+
+
+def write_records(path: str | os.PathLike, payloads: Iterable[bytes]) -> int:
+    """Write a TFRecord file atomically (``path.tmp`` then rename); return the number of records."""
+    path = os.fspath(path)
+    tmp = path + ".tmp"
+    count = 0
+    try:
+        with open(tmp, "wb") as stream:
+            for payload in payloads:
+                stream.write(encode_record(payload))
+                count += 1
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return count

@@ -1,0 +1,175 @@
+"""Training clips from WebDataset shards, correct under DDP and resumable.
+
+Each (rank, worker) stream is a pure function of the seed and of how many batches were consumed:
+shards are split by node then by worker (``wds.split_by_node`` / ``wds.split_by_worker``), shuffled
+per pass with a seeded RNG *after* the split, samples go through a seeded shuffle buffer, and each
+random temporal crop is drawn from an RNG keyed by the sample's position in the stream. Resuming
+therefore skips exactly the samples the interrupted run consumed (counted from the checkpoint's
+iteration, without decoding them) and continues with the same crops it would have seen.
+
+The stream is endless; training length is ``trainer.max_steps``. Clips shorter than the training
+window (and unreadable clips) are skipped and counted; the count travels with each batch
+(``batch["skipped"]``) so the module can log it across worker processes and ranks.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import logging
+import random
+from collections.abc import Iterator
+
+import lightning as L
+import numpy as np
+import torch
+import webdataset as wds
+from torch.utils.data import DataLoader, IterableDataset
+
+from vgtraj.errors import InputError, VgtrajError
+from vgtraj.shards import decode_sample, expand_shards, iter_clips
+
+log = logging.getLogger(__name__)
+
+# meta keys copied into the model (and from there into generated clips)
+RASTER_KEYS = ("height", "width", "fps", "ppm_along", "ppm_across", "palette", "source")
+
+
+def read_raster_meta(shards: list[str]) -> dict:
+    """Raster parameters from the first clip of the first shard (all clips of a dataset share them)."""
+    first = next(iter_clips(shards[0], with_frames=False), None)
+    if first is None:
+        raise InputError(shards[0], "shard holds no clips")
+    missing = [k for k in ("height", "width", "fps") if k not in first.meta]
+    if missing:
+        raise InputError(shards[0], f"clip meta lacks {missing}; was it written by `vgtraj rasterize`?", first.key)
+    return {k: first.meta[k] for k in RASTER_KEYS if k in first.meta}
+
+
+def batches_for_worker(batches: int, worker: int, num_workers: int) -> int:
+    """How many of the first ``batches`` batches came from ``worker`` (DataLoader round-robins them)."""
+    return len(range(worker, batches, max(num_workers, 1)))
+
+
+class ClipStream(IterableDataset):
+    """Endless stream of uint8 clip windows ``[3, T, H, W]`` for the current rank and worker."""
+
+    def __init__(self, shards: list[str], clip_frames: int, raster: dict, batch_size: int, seed: int = 0,
+                 shuffle_buffer: int = 64, resampled: bool = False, skip_batches: int = 0):
+        super().__init__()
+        self.shards, self.clip_frames, self.raster = shards, clip_frames, raster
+        self.batch_size, self.seed, self.shuffle_buffer = batch_size, seed, shuffle_buffer
+        self.resampled, self.skip_batches = resampled, skip_batches
+
+    def _passes(self, rank: int, worker: int) -> Iterator[list[str]]:
+        """Shard lists for this rank/worker, one per pass, reshuffled per pass with a seeded RNG."""
+        if self.resampled:  # draws with replacement: never runs dry, ranks may overlap
+            rng = random.Random(f"{self.seed}/{rank}/{worker}/resampled")
+            while True:
+                yield [rng.choice(self.shards) for _ in self.shards]
+        mine = [d["url"] for d in wds.split_by_worker(wds.split_by_node([{"url": u} for u in self.shards]))]
+        if not mine:
+            _, world, _, workers = wds.utils.pytorch_worker_info()
+            raise VgtrajError(
+                f"{len(self.shards)} shards cannot be split over {world} rank(s) x {workers} worker(s): "
+                "write more shards, lower data.num_workers, or set data.resampled=true")
+        for epoch in itertools.count():
+            order = list(mine)
+            random.Random(f"{self.seed}/{rank}/{worker}/{epoch}").shuffle(order)
+            yield order
+
+    def _long_samples(self, rank: int, worker: int) -> Iterator[dict]:
+        """Raw samples long enough for a window; each carries how many were skipped before it."""
+        skipped = 0
+        for order in self._passes(rank, worker):
+            accepted = 0
+            for sample in wds.tarfile_to_samples(handler=wds.warn_and_continue)({"url": u} for u in order):
+                if self._long_enough(sample):
+                    sample["__skipped__"], skipped = skipped, 0
+                    accepted += 1
+                    yield sample
+                else:
+                    skipped += 1
+            if not accepted:
+                raise VgtrajError(f"no readable clip in {order[0]} ... ({len(order)} shard(s)) has "
+                                  f"{self.clip_frames} frames (data.clip_frames): use shorter windows or longer clips")
+
+    def __iter__(self):
+        rank, _, worker, num_workers = wds.utils.pytorch_worker_info()
+        samples = wds.shuffle(self.shuffle_buffer, initial=self.shuffle_buffer,
+                              rng=random.Random(f"{self.seed}/{rank}/{worker}/samples"))(
+            self._long_samples(rank, worker))
+        to_skip = self.batch_size * batches_for_worker(self.skip_batches, worker, num_workers)
+        skipped = 0
+        for index, sample in enumerate(samples):
+            skipped += sample["__skipped__"]
+            if index < to_skip:  # resume: already consumed by the interrupted run
+                continue
+            try:
+                clip = decode_sample(sample)
+            except InputError as exc:
+                log.warning("skipping unreadable clip: %s", exc)
+                skipped += 1
+                continue
+            if (clip.height, clip.width) != (self.raster["height"], self.raster["width"]):
+                raise InputError(sample.get("__url__", "?"), f"clip is {clip.height}x{clip.width}, the dataset "
+                                 f"is {self.raster['height']}x{self.raster['width']}: mixed raster scales",
+                                 clip.key)
+            rng = np.random.default_rng([self.seed, rank, worker, index])
+            start = int(rng.integers(0, clip.num_frames - self.clip_frames + 1))
+            window = clip.frames[start:start + self.clip_frames]  # [T,H,W,3]
+            video = torch.from_numpy(np.ascontiguousarray(window)).permute(3, 0, 1, 2)  # [3,T,H,W]
+            yield {"video": video, "skipped": skipped, "key": clip.key}
+            skipped = 0
+
+    def _long_enough(self, sample: dict) -> bool:
+        try:
+            return int(json.loads(sample["meta.json"])["num_frames"]) >= self.clip_frames
+        except (KeyError, ValueError, TypeError):
+            return False  # unreadable meta: skipped and counted like a short clip
+
+
+class ShardDataModule(L.LightningDataModule):
+    """WebDataset shards -> batches ``{"video": float [B,3,T,H,W] in [-1,1], "skipped": [B], "key"}``.
+
+    Args:
+        shards: folder, glob, brace pattern or list of ``.tar`` shards written by ``vgtraj rasterize``.
+        clip_frames: training window length (frames); linked into the model's ``train_frames``.
+        batch_size: clips per GPU per iteration.
+        num_workers: DataLoader workers per rank (shards must be >= ranks x workers unless resampled).
+        shuffle_buffer: samples held by the seeded shuffle buffer.
+        resampled: draw shards with replacement (never runs dry on uneven shards; ranks may overlap).
+        seed: data order seed (independent of the model seed).
+    """
+
+    def __init__(self, shards: str | list[str] = "runs/demo/shards", clip_frames: int = 128, batch_size: int = 2,
+                 num_workers: int = 2, shuffle_buffer: int = 64, resampled: bool = False, seed: int = 0):
+        super().__init__()
+        self.shard_paths = expand_shards(shards)
+        self.raster = read_raster_meta(self.shard_paths)
+        self.clip_frames, self.batch_size, self.num_workers = clip_frames, batch_size, num_workers
+        self.shuffle_buffer, self.resampled, self.seed = shuffle_buffer, resampled, seed
+        self._resume_batches = 0
+
+    def train_dataloader(self) -> DataLoader:
+        stream = ClipStream(self.shard_paths, self.clip_frames, self.raster, self.batch_size, self.seed,
+                            self.shuffle_buffer, self.resampled, skip_batches=self._resume_batches)
+        if self._resume_batches:
+            log.info("resuming data stream: skipping %d batches per rank", self._resume_batches)
+        return DataLoader(stream, batch_size=self.batch_size, num_workers=self.num_workers,
+                          persistent_workers=self.num_workers > 0, pin_memory=torch.cuda.is_available())
+
+    def on_after_batch_transfer(self, batch, dataloader_idx: int):
+        """uint8 travels to the device (4x less traffic); scale to [-1, 1] there."""
+        batch["video"] = batch["video"].float().div_(127.5).sub_(1.0)
+        return batch
+
+    def state_dict(self) -> dict:
+        consumed = self.trainer.global_step if self.trainer is not None else 0
+        return {"batches_consumed": int(consumed), "seed": self.seed, "shards": len(self.shard_paths)}
+
+    def load_state_dict(self, state: dict) -> None:
+        if state.get("seed") != self.seed or state.get("shards") != len(self.shard_paths):
+            log.warning("data seed or shard count changed since the checkpoint: data position not restored")
+            return
+        self._resume_batches = int(state.get("batches_consumed", 0))
