@@ -10,8 +10,8 @@ import dataclasses
 
 import numpy as np
 
-from vgtraj.scenario import Scenario
 from vgtraj.errors import VgtrajError
+from vgtraj.scenario import Scenario
 
 
 def wrap_angle(a):

@@ -129,7 +129,7 @@ def build_demand(net_path: Path, rng: np.random.Generator, cfg, out: Path, seed:
            "-r", str(routes), "-o", str(out / "trips.xml"), "--fringe-factor", str(dem["fringe_factor"]),
            "--period", f"{period:.3f}", "--min-distance", str(dem["min_trip_distance"]), "--validate",
            "--seed", str(seed), "-b", "0", "-e", f"{end:.1f}", "--trip-attributes", 'type="mix"',
-           "--additional-files", str(vtypes), "--vehicle-class", "passenger"]
+           "--additional-files", str(vtypes)]
     _run(cmd, "randomTrips.py")
     return routes, {"period": period}
 

@@ -104,11 +104,11 @@ def masked_crc(data: bytes) -> int:
     return (((c >> 15) | (c << 17)) + 0xA282EAD8) & 0xFFFFFFFF
 
 
-def iter_records(path: str | os.PathLike, verify: bool = True) -> Iterator[bytes]:
-    """Yield the payloads of a TFRecord file one at a time; raise InputError naming file and record.
+def iter_frames(path: str | os.PathLike) -> Iterator[tuple[int, bytes | None, InputError | None]]:
+    """Yield ``(index, payload, None)`` per good record and ``(index, None, error)`` per bad one.
 
-    A corrupt length header loses the framing, so nothing after it can be trusted; a corrupt payload
-    is reported the same way (the caller decides whether to skip the rest of the file).
+    A payload CRC mismatch spoils one record only (the framing holds), so reading goes on; a bad length
+    header or a truncation loses the framing, so it is the last thing yielded.
     """
     size = os.path.getsize(path)
     with open(path, "rb") as stream:
@@ -119,22 +119,35 @@ def iter_records(path: str | os.PathLike, verify: bool = True) -> Iterator[bytes
             if not header:
                 return
             if len(header) < 12:
-                raise InputError(path, f"truncated record header at byte {offset} ({len(header)} of 12 bytes)",
-                                 record=index)
+                problem = f"truncated record header at byte {offset} ({len(header)} of 12 bytes)"
+                yield index, None, InputError(path, problem, record=index)
+                return
             length, length_crc = struct.unpack("<QI", header)
-            if verify and masked_crc(header[:8]) != length_crc:
-                raise InputError(path, f"length CRC mismatch at byte {offset}: not a TFRecord, or the "
-                                 "length header is corrupt", record=index)
+            if masked_crc(header[:8]) != length_crc:
+                problem = f"length CRC mismatch at byte {offset}: not a TFRecord, or its length header is corrupt"
+                yield index, None, InputError(path, problem, record=index)
+                return
             if offset + 16 + length > size:
-                raise InputError(path, f"truncated record: header at byte {offset} announces {length} bytes, "
-                                 f"the file ends after {size - offset - 12}", record=index)
+                problem = (f"truncated record: header at byte {offset} announces {length} bytes, "
+                           f"the file ends {size - offset - 12} bytes later")
+                yield index, None, InputError(path, problem, record=index)
+                return
             payload = stream.read(length)
             (payload_crc,) = struct.unpack("<I", stream.read(4))
-            if verify and masked_crc(payload) != payload_crc:
-                raise InputError(path, f"payload CRC mismatch ({length} bytes at byte {offset + 12}): "
-                                 "the record is corrupt", record=index)
-            yield payload
+            if masked_crc(payload) != payload_crc:
+                problem = f"payload CRC mismatch ({length} bytes at byte {offset + 12}): the record is corrupt"
+                yield index, None, InputError(path, problem, record=index)
+            else:
+                yield index, payload, None
             index += 1
+
+
+def iter_records(path: str | os.PathLike) -> Iterator[bytes]:
+    """The payloads of a TFRecord file, one at a time; the first bad record raises InputError."""
+    for _, payload, error in iter_frames(path):
+        if error is not None:
+            raise error
+        yield payload
 
 
 def looks_like_tfrecord(head: bytes) -> bool:

@@ -1,0 +1,95 @@
+"""Divergences: ≈0 on identical sets, large on disjoint ones, floors that behave, empty features handled."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.stats import wasserstein_distance
+
+from vgtraj.errors import InputError
+from vgtraj.metrics.divergence import _w1_weighted, compare, histogram, jsd, load_config, summary_table
+from vgtraj.metrics.scene_stats import FEATURES, SceneStats
+
+
+def stats(values_per_clip: dict[str, list[float]], feature="rel_speed", prefix="c") -> SceneStats:
+    """A SceneStats with samples only in ``feature`` (other features empty)."""
+    keys = [f"{prefix}{k}" for k in values_per_clip]
+    values = np.concatenate([np.asarray(v, float) for v in values_per_clip.values()])
+    clips = np.concatenate([[k] * len(v) for k, v in zip(keys, values_per_clip.values())]).astype(object)
+    samples = {f: np.zeros(0) for f in FEATURES}
+    sample_clips = {f: np.zeros(0, dtype=object) for f in FEATURES}
+    samples[feature], sample_clips[feature] = values, clips
+    return SceneStats(samples, sample_clips, np.array(keys, dtype=object))
+
+
+def clips_from(rng, n_clips, mean, per_clip=60):
+    return {i: rng.normal(mean, 1.5, per_clip).clip(0) for i in range(n_clips)}
+
+
+@pytest.fixture(scope="module")
+def config():
+    return dict(load_config(), bootstrap=100)
+
+
+def test_identical_sets_score_zero_and_disjoint_sets_score_one(config):
+    rng = np.random.default_rng(0)
+    real = stats(clips_from(rng, 20, 5.0))
+    same = compare(real, real, config)["features"]["rel_speed"]
+    assert same["jsd"] == pytest.approx(0.0, abs=1e-12) and same["w1"] == pytest.approx(0.0, abs=1e-12)
+    far = stats({i: np.full(50, 22.0) for i in range(10)}, prefix="g")
+    low = stats({i: np.full(50, 2.0) for i in range(10)})
+    f = compare(low, far, config)["features"]["rel_speed"]
+    assert f["jsd"] == pytest.approx(1.0)  # base 2: disjoint supports -> 1
+    assert f["w1"] == pytest.approx(20.0) and f["ks"] == pytest.approx(1.0)
+
+
+def test_floor_separates_a_shifted_set_from_a_resample(config):
+    rng = np.random.default_rng(1)
+    real = stats(clips_from(rng, 30, 6.0))
+    fresh = stats(clips_from(rng, 20, 6.0), prefix="g")  # same distribution, new clips
+    shifted = stats(clips_from(rng, 20, 9.0), prefix="g")
+    a = compare(real, fresh, config)["features"]["rel_speed"]
+    b = compare(real, shifted, config)["features"]["rel_speed"]
+    assert a["jsd_floor"] == b["jsd_floor"] > 0  # the floor depends on the real set only
+    lo, hi = a["jsd_floor_interval"]
+    assert lo <= a["jsd_floor"] <= hi
+    assert a["above_floor"] is False and b["above_floor"] is True
+    assert b["jsd"] > 5 * a["jsd_floor"] and b["w1"] > 5 * b["w1_floor"]
+    assert b["jsd_interval"][0] <= b["jsd"] * 1.5 and b["jsd_interval"][1] >= b["jsd"] * 0.5
+
+
+def test_empty_features_are_null_with_a_reason_and_json_clean(config):
+    rng = np.random.default_rng(2)
+    result = compare(stats(clips_from(rng, 6, 5.0)), stats(clips_from(rng, 4, 5.0), prefix="g"), config)
+    lights = result["features"]["ego_speed_red"]
+    assert lights["jsd"] is None and lights["w1"] is None and lights["jsd_floor"] is None
+    assert "no real samples" in lights["reason"]
+    assert result["mean_jsd"] == pytest.approx(result["features"]["rel_speed"]["jsd"])
+    text = json.dumps(result)
+    assert "NaN" not in text and "Infinity" not in text
+    table = summary_table(result, config)
+    assert all(f"| {name} |" in table for name in FEATURES)
+
+
+def test_weighted_w1_matches_scipy():
+    rng = np.random.default_rng(3)
+    x = np.sort(rng.normal(size=300))
+    wu, wv = rng.integers(0, 3, (2, 4, 300)).astype(float)
+    ours = _w1_weighted(x, wu, wv)
+    ref = [wasserstein_distance(x, x, u, v) for u, v in zip(wu, wv)]
+    assert ours == pytest.approx(ref, rel=1e-9, abs=1e-12)
+
+
+def test_bins_are_fixed_and_clip_out_of_range_values(config):
+    spec = config["features"]["rel_speed"]
+    counts = histogram(np.array([-5.0, 0.1, 24.9, 99.0]), spec)
+    assert len(counts) == spec["bins"] and counts.sum() == 4
+    assert counts[0] == 2 and counts[-1] == 2
+    assert jsd(np.array([1.0, 0.0]), np.array([0.0, 1.0]), base=np.e) == pytest.approx(np.log(2))
+
+
+def test_config_without_bins_for_a_feature_is_a_named_error(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("features:\n  sizes: {lo: 0, hi: 30, bins: 60}\n")
+    with pytest.raises(InputError, match="bad.yaml.*min_center_distance"):
+        load_config(path)

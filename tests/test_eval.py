@@ -1,0 +1,88 @@
+"""`vgtraj eval` end to end on shards drawn with the extraction's synthetic renderer (real objects, real
+extraction, real statistics), plus its error paths."""
+
+import json
+
+import numpy as np
+import pytest
+
+from vgtraj.cli import main
+from vgtraj.extract.synth import Light, moving_box, render
+from vgtraj.metrics.scene_stats import FEATURES
+from vgtraj.shards import Clip, write_shard
+
+COLORS = [(60, 90, 220), (200, 60, 200), (40, 160, 160)]
+
+
+def traffic(n, seed, prefix, scale=1.0, frames=30):
+    """Clips with 1-3 vehicles passing the ego (length x ``scale``) and, in most, a red or green light."""
+    rng = np.random.default_rng(seed)
+    clips = []
+    for i in range(n):
+        boxes = [moving_box(f"a{a}", frames, rng.uniform(-8, 8), rng.choice([-3.0, 3.0]), rng.uniform(-3, 3),
+                            length=rng.uniform(4.0, 5.0) * scale, width=1.9, color=COLORS[a])
+                 for a in range(rng.integers(1, 4))]
+        lights = [Light(rng.uniform(2, 8), 4.0, np.full(frames, rng.choice([1, 3]), np.int8))] if i % 4 else []
+        clips.append(render(boxes, lights, num_frames=frames, key=f"{prefix}{i:03d}"))
+    return clips
+
+
+@pytest.fixture(scope="module")
+def shards(tmp_path_factory):
+    root = tmp_path_factory.mktemp("eval")
+    write_shard(root / "real.tar", traffic(12, 0, "r"))
+    write_shard(root / "gen.tar", traffic(8, 1, "g"))
+    rng = np.random.default_rng(5)
+    noise = [Clip(f"n{i}", rng.integers(0, 256, (30, 96, 54, 3), dtype=np.uint8), {"fps": 10}) for i in range(4)]
+    write_shard(root / "noise.tar", noise)
+    return root
+
+
+def run_eval(capsys, *args):
+    rc = main(["eval", *map(str, args), "--json", "--no-progress"])
+    out = capsys.readouterr().out.strip().splitlines()
+    return rc, json.loads(out[-1])
+
+
+def test_eval_writes_metrics_plots_report_and_an_offline_wandb_run(shards, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    out = tmp_path / "out"
+    rc, metrics = run_eval(capsys, "--real", shards / "real.tar", "--generated", shards / "gen.tar", "--out", out)
+    assert rc == 0
+    assert set(metrics["features"]) == set(FEATURES)
+    for name, f in metrics["features"].items():
+        assert {"jsd", "w1", "jsd_floor"} <= set(f), name
+    # same generator of traffic on both sides: the object features are measured and close to real
+    for name in ("sizes", "density", "rel_speed", "min_edge_distance"):
+        assert metrics["features"][name]["n_generated"] > 0 and metrics["features"][name]["jsd"] < 0.35, name
+    assert metrics["features"]["ego_speed_red"]["n_real"] > 0  # lights were extracted
+    assert json.loads((out / "metrics.json").read_text())["features"] == metrics["features"]
+    for name in ("static", "dynamics", "lights"):
+        assert (out / f"{name}.png").stat().st_size > 0 and (out / f"{name}.svg").stat().st_size > 0
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 3 and html.count("data:image/gif;base64,") == 2
+    assert metrics["wandb"]["mode"] == "offline" and list((out / "wandb").glob("offline-run-*"))
+
+
+def test_noise_clips_score_far_above_the_real_floor(shards, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "disabled")
+    rc, metrics = run_eval(capsys, "--real", shards / "real.tar", "--generated", shards / "noise.tar",
+                           "--out", tmp_path / "noise")
+    assert rc == 0
+    f = metrics["features"]["unknown_per_frame"]
+    assert f["jsd"] > 0.5 and f["above_floor"] is True
+    assert metrics["mean_jsd"] > 3 * metrics["mean_jsd_floor"]
+
+
+def test_missing_and_corrupt_inputs_are_one_line_errors(shards, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "disabled")
+    rc = main(["eval", "--real", str(shards / "real.tar"), "--generated", str(tmp_path / "nope"),
+               "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "nope" in err and "no such shard" in err and "Traceback" not in err
+    bad = tmp_path / "bad.tar"
+    bad.write_bytes(b"this is not a tar file at all" * 20)
+    rc = main(["eval", "--real", str(bad), "--generated", str(shards / "gen.tar"), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "bad.tar" in err
+    assert not (tmp_path / "o" / "report.html").exists()

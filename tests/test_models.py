@@ -1,0 +1,133 @@
+"""Generator and discriminator: shapes for any H×W and length, determinism, exact chunking, gradients."""
+
+import pytest
+import torch
+
+from vgtraj.errors import VgtrajError
+from vgtraj.models import Discriminator, Generator, count_params, spatial_plan
+from vgtraj.models.noise import TemporalNoise
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """Tiny convs gain nothing from threads, and on a shared 2-vCPU box spinning threads cost 10x."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def tiny_generator(height=24, width=14, seed=0, **kwargs):
+    torch.manual_seed(seed)
+    return Generator(height, width, width_mult=1 / 16, noise_channels=2, filters_per_channel=8, w_dim=32,
+                     min_period=4, max_period=32, **kwargs)
+
+
+def noise(G, batch, frames, seed):
+    return G.make_noise(batch, frames, generator=torch.Generator().manual_seed(seed))
+
+
+@pytest.mark.parametrize("hw", [(58, 32), (78, 44), (96, 54), (116, 64), (154, 86), (20, 36), (5, 3)])
+def test_spatial_plan_ends_at_size_from_small_base(hw):
+    sizes = spatial_plan(*hw)
+    assert sizes[-1] == hw
+    assert max(sizes[0]) <= 6
+    for (h0, w0), (h1, w1) in zip(sizes[:-1], sizes[1:]):  # each stage is ×2 then a crop of ≤ 1 px
+        assert 2 * h0 - 1 <= h1 <= 2 * h0 and 2 * w0 - 1 <= w1 <= 2 * w0
+
+
+@pytest.mark.parametrize("hw,frames", [((96, 54), 3), ((58, 32), 17), ((20, 36), 33), ((5, 3), 1)])
+def test_generator_output_shape_follows_config(hw, frames):
+    G = tiny_generator(*hw)
+    z = noise(G, 2, frames, 1)
+    assert z.shape == (2, 2, frames + G.num_extra_noise_frames)
+    with torch.no_grad():
+        video = G(z)
+    assert video.shape == (2, 3, frames, *hw)
+    assert torch.isfinite(video).all() and video.abs().max() < 10
+
+
+def test_generation_deterministic_per_seed_and_different_across_seeds():
+    G1, G2 = tiny_generator(seed=3), tiny_generator(seed=3)
+    for a, b in zip(G1.state_dict().values(), G2.state_dict().values()):
+        assert torch.equal(a, b)
+    with torch.no_grad():
+        v1, v2 = G1(noise(G1, 1, 8, 7)), G2(noise(G2, 1, 8, 7))
+        v3 = G1(noise(G1, 1, 8, 8))
+    assert torch.equal(v1, v2)
+    assert (v1 - v3).abs().mean() > 1e-3
+    assert (tiny_generator(seed=4)(noise(G1, 1, 8, 7)) - v1).abs().mean() > 1e-3
+
+
+@pytest.mark.parametrize("chunk", [32, 50, 1000])
+def test_chunked_synthesis_equals_one_pass(chunk):
+    G = tiny_generator()
+    z = noise(G, 2, 90, 5)
+    with torch.no_grad():
+        full = G(z)
+        pieces = list(G.synthesize_chunks(z, chunk_frames=chunk))
+    assert len(pieces) == -(-90 // max(32, chunk // 32 * 32))
+    torch.testing.assert_close(torch.cat(pieces, dim=2), full, atol=1e-5, rtol=0)
+
+
+def test_longer_video_starts_with_the_shorter_one():
+    """Time grids are anchored at frame 0, so a video's prefix does not depend on its length."""
+    G = tiny_generator()
+    z = noise(G, 1, 45, 2)
+    with torch.no_grad():
+        long = G(z)
+        short = G(z[:, :, : 20 + G.num_extra_noise_frames])
+    torch.testing.assert_close(short, long[:, :, :20], atol=1e-5, rtol=0)
+    assert (long[:, :, 20:] - long[:, :, 19:20]).abs().max() > 1e-4  # the video does move
+
+
+def test_noise_too_short_or_misshaped_is_a_clear_error():
+    G = tiny_generator()
+    with pytest.raises(VgtrajError, match="at least"):
+        G(torch.zeros(1, 2, G.num_extra_noise_frames))
+    with pytest.raises(VgtrajError, match="noise must be"):
+        G(torch.zeros(1, 3, G.num_extra_noise_frames + 4))
+
+
+def test_filtered_noise_has_unit_variance_and_longer_periods_vary_slower():
+    bank = TemporalNoise(channels=2, filters_per_channel=4, min_period=(6, 8), max_period=(60, 80))
+    assert bank.length == 81  # longest period 80 → 81 odd taps
+    y = bank(torch.randn(4, 2, 20000, generator=torch.Generator().manual_seed(0)))
+    assert y.shape == (4, 8, 20000 - 80)
+    torch.testing.assert_close(y.var(dim=(0, 2)), torch.ones(8), atol=0.15, rtol=0)
+    step_var = (y[..., 1:] - y[..., :-1]).var(dim=(0, 2))  # high-frequency content
+    assert step_var[3] < step_var[0] / 20 and step_var[7] < step_var[4] / 20
+
+
+def test_generator_gradients_reach_every_parameter():
+    G = tiny_generator(16, 12)
+    G(noise(G, 2, 4, 0)).square().mean().backward()
+    missing = [n for n, p in G.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
+    assert not missing
+
+
+@pytest.mark.parametrize("hw,frames,clip", [((96, 54), 16, 16), ((58, 32), 32, 32), ((32, 18), 16, 12)])
+def test_discriminator_one_logit_per_clip(hw, frames, clip):
+    torch.manual_seed(0)
+    D = Discriminator(*hw, num_frames=frames, width_mult=1 / 16)
+    logits = D(torch.randn(3, 3, clip, *hw))
+    assert logits.shape == (3,) and torch.isfinite(logits).all()
+
+
+def test_discriminator_gradients_reach_every_parameter_and_input():
+    torch.manual_seed(0)
+    D = Discriminator(24, 14, num_frames=16, width_mult=1 / 16)
+    video = torch.randn(2, 3, 16, 24, 14, requires_grad=True)
+    grad_in, = torch.autograd.grad(D(video).sum(), video, create_graph=True)  # R1-style double backward
+    (grad_in.square().sum() + D(video).sum()).backward()
+    missing = [n for n, p in D.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
+    assert not missing
+    with pytest.raises(VgtrajError, match="expects"):
+        D(torch.randn(1, 3, 16, 14, 24))
+
+
+def test_full_width_parameter_counts():
+    torch.manual_seed(0)
+    g, d = count_params(Generator(96, 54)), count_params(Discriminator(96, 54, 128))
+    assert 75e6 < g < 95e6  # reference: 83.2M
+    assert 35e6 < d < 60e6  # reference: 46.4M

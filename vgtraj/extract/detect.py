@@ -1,0 +1,372 @@
+"""Per-frame object detection in BEV occupancy frames (the paper's colour-mask method, vectorised).
+
+Steps for a whole clip at once (frames are stacked into one tall image with a white separator row
+between frames, so masks, morphology and connected components never leak across frames):
+
+1. RGB -> HSV. A mask per signal colour (hue within ``light_hue_tol`` of the palette's red / yellow /
+   green, saturated and bright) -> light discs with their state.
+2. Every light pixel (and a one-pixel rim, for blended edges) is replaced by the colour of the nearest
+   pixel outside the lights (a nearest-neighbour fill from a Euclidean distance transform), so a vehicle
+   under a light is whole again before the agent pass.
+3. Separate masks for the ego (dark) and for the other agents (saturated, not a signal hue, which keeps
+   grey lanes and the white background out); morphological opening on every mask.
+4. Blobs -> centre, size and orientation from second moments of the pixel set in ego-frame metres
+   (sub-pixel; the min-area rectangle is taken in the principal-axis frame, which equals
+   ``cv2.minAreaRect`` for rectangles and is vectorised over all blobs), colour, area, rectangularity
+   (area / principal-frame bounding box) and circularity (``A / (2*pi*(l1+l2))``: 1 for a disc, 0.95
+   for a square, lower for elongated shapes).
+5. Touching agents of different colours are split by colour: a blob whose colour spread is large is
+   re-segmented by nearest agent colour (``meta["agent_colors"]`` when present, else k-means).
+6. Categories: ``ego`` (dark blob at the image centre), ``agent``, ``light`` (with state) and ``unknown``
+   (area outside the category's range, or failed shape test). Blobs cut by the border keep their
+   category but skip the tests that a cut shape cannot pass (``touches_border`` marks them).
+
+Pixels -> ego-frame metres follow the clip contract (``vgtraj.shards.clip``): x forward, y left.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from vgtraj.errors import InputError
+
+CATEGORIES = ("ego", "agent", "light", "unknown")
+EGO, AGENT, LIGHT, UNKNOWN = range(4)
+SIGNALS = ("red", "yellow", "green")  # index + 1 == LightState
+
+# Paper defaults, used only for clips whose meta lacks a palette (kept equal to vgtraj.raster's).
+FALLBACK_PALETTE = {
+    "background": [255, 255, 255],
+    "lane": [200, 200, 200],
+    "ego": [0, 0, 0],
+    "red": [255, 0, 0],
+    "yellow": [255, 210, 0],
+    "green": [0, 200, 0],
+}
+
+
+@dataclass
+class DetectConfig:
+    light_hue_tol_deg: float = 20.0  # agent colours stay >= 45 deg away from signal hues
+    light_min_sat: float = 0.5  # fraction of the palette colour's own saturation / value
+    light_min_val: float = 0.5
+    agent_min_sat: int = 70  # 0..255; lanes and background are unsaturated
+    dark_max_val: int = 70  # 0..255; the ego is black
+    open_px: int = 2  # opening kernel (px); 2 keeps 0.5-m pedestrians at 5 px/m
+    min_blob_px: int = 3  # smaller blobs are noise (counted, not reported)
+    agent_area_m2: tuple[float, float] = (0.12, 60.0)
+    ego_area_m2: tuple[float, float] = (1.5, 60.0)
+    light_area_rel: tuple[float, float] = (0.6, 1.5)  # x the disc area pi*(d/2)^2
+    light_diameter_m: float = 2.0
+    min_rectangularity: float = 0.65
+    min_circularity: float = 0.8
+    shape_test_min_px: int = 12  # below this, pixelisation decides the shape: tests are skipped
+    ego_max_offset_m: float = 1.5
+    split_color_std: float = 14.0  # RGB std (0..255) above which a blob holds several colours
+    split_min_sep: float = 25.0  # k-means centres closer than this are one colour
+    default_ppm: float = 5.0
+    palette: dict = field(default_factory=dict)  # overrides meta["palette"] when given
+
+
+def check_frames(frames, where: str = "<clip>") -> np.ndarray:
+    """Coerce frames to uint8 [T,H,W,3]; a wrong shape is an InputError, a wrong dtype is converted."""
+    arr = np.asarray(frames)
+    if arr.ndim == 3 and arr.shape[-1] in (3, 4):
+        arr = arr[None]
+    if arr.ndim != 4 or arr.shape[-1] not in (3, 4) or min(arr.shape[1:3]) < 2:
+        raise InputError(where, f"frames must be RGB [T,H,W,3], got shape {tuple(arr.shape)}")
+    arr = arr[..., :3]  # drop an alpha channel
+    if arr.dtype != np.uint8:
+        if arr.dtype == bool or not np.issubdtype(arr.dtype, np.number):
+            raise InputError(where, f"frames must be numeric RGB, got dtype {arr.dtype}")
+        arr = arr.astype(np.float64)
+        if not np.isfinite(arr).all():
+            raise InputError(where, "frames contain NaN or inf values")
+        if arr.size and arr.max() <= 1.0:  # float images in [0, 1]
+            arr = arr * 255.0
+        arr = np.clip(np.rint(arr), 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(arr)
+
+
+@dataclass
+class Geometry:
+    height: int
+    width: int
+    ppm_along: float
+    ppm_across: float
+
+    def to_metres(self, row_px, col_px):
+        """Continuous image coordinates -> ego-frame (x forward, y left) metres."""
+        return (self.height / 2 - row_px) / self.ppm_along, (self.width / 2 - col_px) / self.ppm_across
+
+
+def geometry(meta: dict, frames: np.ndarray, config: DetectConfig) -> Geometry:
+    ppm = float(meta.get("ppm", config.default_ppm))
+    return Geometry(int(frames.shape[1]), int(frames.shape[2]),
+                    float(meta.get("ppm_along", ppm)), float(meta.get("ppm_across", ppm)))
+
+
+def palette_of(meta: dict, config: DetectConfig) -> dict:
+    pal = {k: list(v) for k, v in FALLBACK_PALETTE.items()}
+    pal.update(meta.get("palette") or {})
+    pal.update(config.palette or {})
+    return pal
+
+
+# pixel classes (one uint8 label per pixel before segmentation)
+C_NONE, C_RED, C_YELLOW, C_GREEN, C_AGENT, C_DARK = range(6)
+
+
+def _palette_hsv(palette: dict) -> np.ndarray:
+    rgb = np.uint8([[palette[name] for name in SIGNALS]])
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)[0].astype(np.int16)  # [3, (h 0..179, s, v)]
+
+
+def _classify(rgb: np.ndarray, sig_hsv: np.ndarray, config: DetectConfig) -> np.ndarray:
+    """Pixel classes for an [..., 3] RGB array. HSV is computed only for the saturated pixels.
+
+    Background, lanes and ego are unsaturated, so a numpy max/min pass settles most pixels and the
+    (slow) colour conversion runs on the few coloured ones.
+    """
+    flat = rgb.reshape(-1, 3)
+    r, g, b = flat[:, 0], flat[:, 1], flat[:, 2]
+    mx = np.maximum(np.maximum(r, g), b)
+    chroma = mx - np.minimum(np.minimum(r, g), b)
+    cls = np.where(mx <= config.dark_max_val, C_DARK, C_NONE).astype(np.uint8)
+    idx = np.flatnonzero((chroma.astype(np.uint16) * 255 >= config.agent_min_sat * mx.astype(np.uint16))
+                         & (mx > config.dark_max_val))
+    if idx.size:
+        hsv = cv2.cvtColor(flat[idx][:, None, :], cv2.COLOR_RGB2HSV)[:, 0].astype(np.int16)
+        out = np.full(idx.size, C_AGENT, np.uint8)
+        for k in range(3):
+            h, s, v = sig_hsv[k]
+            dh = np.abs(hsv[:, 0] - h)
+            dh = np.minimum(dh, 180 - dh)
+            hit = ((dh <= config.light_hue_tol_deg / 2) & (hsv[:, 1] >= config.light_min_sat * s)
+                   & (hsv[:, 2] >= config.light_min_val * v))
+            out[hit] = C_RED + k
+        cls[idx] = out
+    return cls.reshape(rgb.shape[:-1])
+
+
+def _open(mask: np.ndarray, px: int) -> np.ndarray:
+    """Opening with a px-square kernel; anchors chosen so even kernels do not shift the mask.
+
+    (``cv2.morphologyEx`` uses one anchor for both steps, which moves a 2x2 opening by a pixel.)
+    """
+    m = mask.astype(np.uint8)
+    if px > 1:
+        k = np.ones((px, px), np.uint8)
+        m = cv2.dilate(cv2.erode(m, k, anchor=(0, 0)), k, anchor=(px - 1, px - 1))
+    return m
+
+
+def _fill_lights(rgb: np.ndarray, cls: np.ndarray, sig_hsv, config) -> tuple[np.ndarray, np.ndarray]:
+    """Replace light pixels (+1-px rim) by the nearest non-light pixel's colour, crop by crop.
+
+    Returns the filled image and its re-classified pixel classes (no light class left).
+    """
+    light = (cls >= C_RED) & (cls <= C_GREEN)
+    cover = cv2.dilate(light.astype(np.uint8), np.ones((3, 3), np.uint8))
+    n, _, stats, _ = cv2.connectedComponentsWithStats(cover, connectivity=8)
+    cover = cover.astype(bool)
+    out, out_cls = rgb.copy(), cls.copy()
+    for x0, y0, w, h, _ in stats[1:]:
+        r0, r1 = max(y0 - 2, 0), min(y0 + h + 2, rgb.shape[0])
+        c0, c1 = max(x0 - 2, 0), min(x0 + w + 2, rgb.shape[1])
+        sub = cover[r0:r1, c0:c1]
+        if sub.all():
+            continue
+        _, (ri, ci) = ndimage.distance_transform_edt(sub, return_indices=True)
+        crop = out[r0:r1, c0:c1]
+        crop[sub] = rgb[r0:r1, c0:c1][ri[sub], ci[sub]]
+        out_cls[r0:r1, c0:c1] = _classify(crop, sig_hsv, config)
+    out_cls[(out_cls >= C_RED) & (out_cls <= C_GREEN)] = C_NONE
+    return out, out_cls
+
+
+def _blob_stats(labels: np.ndarray, hp: int, geo: Geometry, rgb: np.ndarray) -> dict:
+    """Per-blob moments, bounding box, principal-axis extents and colour, for every label present.
+
+    Pixels are grouped by label with one stable (radix) sort, then summed with ``reduceat``: a handful
+    of passes over the labelled pixels, however many blobs there are. Geometry is in ego-frame metres.
+    """
+    w = labels.shape[1]
+    flat = labels.ravel()
+    idx = np.flatnonzero(flat)
+    lab = flat[idx]
+    order = np.argsort(lab.astype(np.uint16) if lab.size and lab.max() < 65536 else lab, kind="stable")
+    idx, lab = idx[order], lab[order]
+    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]]) if lab.size else np.zeros(0, np.int64)
+    ids = lab[starts]
+    cnt = np.diff(np.r_[starts, lab.size]).astype(np.float64)
+    row, col = np.divmod(idx, w)
+    frow = row % hp
+
+    def mean(v):
+        return np.add.reduceat(v, starts) / cnt if lab.size else np.zeros(0)
+
+    x = (geo.height / 2 - (frow + 0.5)) / geo.ppm_along
+    y = (geo.width / 2 - (col + 0.5)) / geo.ppm_across
+    mx, my = mean(x), mean(y)
+    rep = np.repeat(np.arange(len(ids)), cnt.astype(np.int64))
+    dx, dy = x - mx[rep], y - my[rep]
+    sxx, syy, sxy = mean(dx * dx), mean(dy * dy), mean(dx * dy)
+    pix = rgb.reshape(-1, 3)[idx].astype(np.float64)
+    color = np.stack([mean(pix[:, k]) for k in range(3)], axis=1) if lab.size else np.zeros((0, 3))
+    color_var = sum(mean(pix[:, k] ** 2) - color[:, k] ** 2 for k in range(3)) if lab.size else np.zeros(0)
+    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+    c, s = np.cos(theta), np.sin(theta)
+    u = dx * c[rep] + dy * s[rep]
+    v = -dx * s[rep] + dy * c[rep]
+
+    def extent(q):
+        return np.maximum.reduceat(q, starts) - np.minimum.reduceat(q, starts) if lab.size else np.zeros(0)
+
+    half = np.sqrt(np.maximum((sxx - syy) ** 2 / 4 + sxy**2, 0))
+    tr = sxx + syy
+    r0 = np.minimum.reduceat(row, starts) if lab.size else np.zeros(0, np.int64)
+    r1 = np.maximum.reduceat(row, starts) if lab.size else np.zeros(0, np.int64)
+    c0 = np.minimum.reduceat(col, starts) if lab.size else np.zeros(0, np.int64)
+    c1 = np.maximum.reduceat(col, starts) if lab.size else np.zeros(0, np.int64)
+    return dict(label=ids, cnt=cnt, x=mx, y=my, theta=theta, l1=tr / 2 + half, l2=np.maximum(tr / 2 - half, 0),
+                ext_u=extent(u), ext_v=extent(v), color=color, color_std=np.sqrt(np.maximum(color_var, 0) / 3),
+                frame=r0 // hp, border=((r0 % hp) == 0) | ((r1 % hp) == geo.height - 1) | (c0 == 0) | (c1 == w - 1),
+                bbox=(r0, r1 + 1, c0, c1 + 1))
+
+
+def _split_by_color(labels, n, stats, rgb, agent_colors, config) -> bool:
+    """Re-segment multi-coloured agent blobs in place (new labels from ``n`` up); True if any split."""
+    mixed = np.flatnonzero((stats["color_std"] > config.split_color_std) & (stats["cnt"] >= 2 * config.min_blob_px))
+    split = False
+    r0, r1, c0, c1 = stats["bbox"]
+    for i in mixed:
+        lab = stats["label"][i]
+        sub = labels[r0[i]:r1[i], c0[i]:c1[i]]
+        region = sub == lab
+        pix = rgb[r0[i]:r1[i], c0[i]:c1[i]][region].astype(np.float32)
+        if agent_colors is not None and len(agent_colors):
+            assign = np.linalg.norm(pix[:, None, :] - agent_colors[None], axis=2).argmin(1)
+        else:
+            crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
+            _, assign, centres = cv2.kmeans(pix, 2, None, crit, 2, cv2.KMEANS_PP_CENTERS)
+            assign = assign.ravel()
+            if np.linalg.norm(centres[0] - centres[1]) < config.split_min_sep:
+                continue
+        groups = np.unique(assign)
+        for g in groups[1:]:  # the first colour keeps the old label
+            part = np.zeros(region.shape, np.uint8)
+            part[region] = assign == g
+            k, comp = cv2.connectedComponents(part, connectivity=8)
+            for j in range(1, k):
+                sub[comp == j] = n
+                n += 1
+                split = True
+    return split
+
+
+def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = None, where: str = "<clip>") -> dict:
+    """All objects in every frame of a clip -> dict of equal-length columns (one row per object).
+
+    Columns: frame, category (index into CATEGORIES), x, y, heading (rad, ego frame, mod pi), length,
+    width, area (m^2), color (uint8 [n,3] RGB as drawn), rectangularity, circularity, touches_border,
+    light_state (LightState, 0 for non-lights); plus ``noise_blobs`` (blobs too small to report, a count)
+    and ``num_frames``.
+    """
+    config = config or DetectConfig()
+    meta = meta or {}
+    frames = check_frames(frames, where)
+    t, h, w, _ = frames.shape
+    geo = geometry(meta, frames, config)
+    pal = palette_of(meta, config)
+    hp = h + 1  # one white separator row per frame
+    tall = np.full((t, hp, w, 3), 255, np.uint8)
+    tall[:, :h] = frames
+    tall = tall.reshape(t * hp, w, 3)
+    sig_hsv = _palette_hsv(pal)
+    cls = _classify(tall, sig_hsv, config)
+    light = (cls >= C_RED) & (cls <= C_GREEN)
+    filled, fcls = _fill_lights(tall, cls, sig_hsv, config) if light.any() else (tall, cls)
+
+    # One label image per pass; light labels per state so touching discs of different states stay apart.
+    passes = []
+    for state in (1, 2, 3):
+        m = cls == state
+        if m.any():
+            n, lab = cv2.connectedComponents(_open(m, config.open_px), connectivity=8)
+            passes.append(("light", state, lab, n, tall))
+    for kind, c in (("ego", C_DARK), ("agent", C_AGENT)):
+        n, lab = cv2.connectedComponents(_open(fcls == c, config.open_px), connectivity=8)
+        passes.append((kind, 0, lab, n, filled))
+
+    agent_colors = None
+    if meta.get("agent_colors"):
+        agent_colors = np.array(list(meta["agent_colors"].values()), np.float32).reshape(-1, 3)
+    px_area = 1.0 / (geo.ppm_along * geo.ppm_across)
+    disc = np.pi * (config.light_diameter_m / 2) ** 2
+    out = {k: [] for k in ("frame", "category", "x", "y", "heading", "length", "width", "area", "color",
+                           "rectangularity", "circularity", "touches_border", "light_state")}
+    noise = 0
+    for kind, state, lab, n, rgb in passes:
+        if n <= 1:
+            continue
+        st = _blob_stats(lab, hp, geo, rgb)
+        if kind == "agent" and _split_by_color(lab, n, st, rgb, agent_colors, config):
+            st = _blob_stats(lab, hp, geo, rgb)
+        keep = st["cnt"] >= config.min_blob_px
+        noise += int(np.count_nonzero(~keep))
+        if not keep.any():
+            continue
+        st = {k: (v[keep] if k != "bbox" else None) for k, v in st.items()}
+        frame, border, cnt = st["frame"], st["border"], st["cnt"]
+        area = cnt * px_area
+        l1, l2 = st["l1"], st["l2"]
+        aspect = np.sqrt((12 * l1 + px_area) / (12 * l2 + px_area))
+        length, width = np.sqrt(area * aspect), np.sqrt(area / aspect)
+        pix = np.sqrt(px_area)
+        rect = area / ((st["ext_u"] + pix) * (st["ext_v"] + pix))
+        circ = area / (2 * np.pi * np.maximum(l1 + l2 + px_area / 6, 1e-9))
+        small = cnt < config.shape_test_min_px
+        if kind == "light":
+            lo, hi = config.light_area_rel[0] * disc, config.light_area_rel[1] * disc
+            ok = (area <= hi) & (border | ((area >= lo) & (small | (circ >= config.min_circularity))))
+            cat = np.where(ok, LIGHT, UNKNOWN)
+        elif kind == "ego":
+            dist = np.hypot(st["x"], st["y"])
+            cand = (dist <= config.ego_max_offset_m) & (area >= config.ego_area_m2[0]) & (area <= config.ego_area_m2[1])
+            cat = np.full(cnt.size, UNKNOWN)
+            for f in np.unique(frame[cand]):  # one ego per frame: the candidate nearest the centre
+                sel = np.flatnonzero(cand & (frame == f))
+                cat[sel[np.argmin(dist[sel])]] = EGO
+        else:
+            lo, hi = config.agent_area_m2
+            ok = (area <= hi) & (area >= lo) & (small | border | (rect >= config.min_rectangularity))
+            cat = np.where(ok, AGENT, UNKNOWN)
+        out["frame"].append(frame)
+        out["category"].append(cat)
+        out["x"].append(st["x"])
+        out["y"].append(st["y"])
+        out["heading"].append(st["theta"])
+        out["length"].append(length)
+        out["width"].append(width)
+        out["area"].append(area)
+        out["color"].append(np.clip(np.rint(st["color"]), 0, 255))
+        out["rectangularity"].append(np.minimum(rect, 1.0))
+        out["circularity"].append(np.minimum(circ, 1.0))
+        out["touches_border"].append(border)
+        out["light_state"].append(np.where(cat == LIGHT, state, 0))
+    dtypes = dict(frame=np.int32, category=np.int8, color=np.uint8, touches_border=bool, light_state=np.int8)
+    cols_out = {}
+    for k, parts in out.items():
+        dt = dtypes.get(k, np.float32)
+        cols_out[k] = (np.concatenate(parts).astype(dt) if parts
+                       else np.zeros((0, 3) if k == "color" else 0, dt))
+    order = np.argsort(cols_out["frame"], kind="stable")
+    result = {k: v[order] for k, v in cols_out.items()}
+    result["noise_blobs"] = noise
+    result["num_frames"] = t
+    return result

@@ -1,0 +1,234 @@
+"""The eval pipeline: shards (or extracted tables) -> statistics -> divergences -> plots, report, W&B.
+
+Real and generated clips go through the same extraction (``vgtraj.extract.extract_clip``), so the
+comparison never depends on where a clip came from. A folder holding ``*.tracks.parquet`` (the output
+of ``vgtraj extract``) is read directly instead of re-extracting (no previews then).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from vgtraj.errors import VgtrajError
+from vgtraj.metrics.divergence import binned_pdfs, compare, load_config, summary_table
+from vgtraj.metrics.scene_stats import SceneStats, StatsParams, compute_stats
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Side:
+    """One set of clips, reduced to what evaluation needs."""
+
+    label: str
+    stats: SceneStats
+    sources: list[str]
+    previews: list = field(default_factory=list)  # a few Clip objects for the GIF
+    skipped: int = 0
+    num_clips: int = 0
+
+
+def concat_columns(tables: list[dict]) -> dict[str, np.ndarray]:
+    tables = [t for t in tables if t and len(next(iter(t.values()))) > 0]
+    if not tables:
+        return {}
+    keys = [k for k in tables[0] if all(k in t for t in tables)]
+    return {k: np.concatenate([np.asarray(t[k]) for t in tables]) for k in keys}
+
+
+def extract_clips(clips, label: str, num_previews: int = 8, progress: bool = True):
+    """Run the extraction on every clip: (tracks, lights, frames per clip, preview clips, skipped)."""
+    from vgtraj.extract import extract_clip
+
+    tracks, lights, frames, previews, skipped = [], [], {}, [], 0
+    for clip in tqdm(clips, desc=f"extract {label}", unit="clip", disable=not progress, leave=False):
+        try:
+            result = extract_clip(clip)
+        except VgtrajError as exc:
+            skipped += 1
+            log.warning("skipping %s clip %s: %s", label, clip.key, exc)
+            continue
+        tracks.append(result.tracks)
+        lights.append(result.lights)
+        frames[clip.key] = clip.num_frames
+        if len(previews) < num_previews:
+            previews.append(clip)
+    return concat_columns(tracks), concat_columns(lights), frames, previews, skipped
+
+
+def load_side(specs, label: str, params: StatsParams, num_previews: int = 8, progress: bool = True) -> Side:
+    """Shards (files, folders, globs) or an extracted-tables folder -> statistics."""
+    from vgtraj.shards import expand_shards, iter_clips
+
+    specs = [str(s) for s in ([specs] if isinstance(specs, (str, os.PathLike)) else specs)]
+    if len(specs) == 1 and Path(specs[0]).is_dir() and any(Path(specs[0]).glob("*.tracks.parquet")):
+        from vgtraj.extract import read_tables
+
+        tracks, lights = read_tables(specs[0])
+        stats = compute_stats(tracks, lights, None, params)
+        return Side(label, stats, specs, num_clips=len(stats.clips))
+    paths = expand_shards(specs)
+    tracks, lights, frames, previews, skipped = extract_clips(iter_clips(paths), label, num_previews, progress)
+    if not frames:
+        raise VgtrajError(f"no {label} clip could be evaluated in {', '.join(specs)} ({skipped} skipped)")
+    stats = compute_stats(tracks, lights, frames, params)
+    return Side(label, stats, paths, previews, skipped, len(frames))
+
+
+def generate_clips(ckpt: str, num: int, seconds: float | None, seed: int, out_dir: Path) -> list[str]:
+    """Generate ``num`` clips from a checkpoint into ``out_dir`` with the training stage's generator."""
+    try:
+        from vgtraj.training.generate import generate_shards
+    except ModuleNotFoundError:
+        raise VgtrajError("--ckpt needs the training stage (vgtraj.training.generate), which is not "
+                          "installed in this checkout; pass --generated SHARDS instead") from None
+    if not Path(ckpt).is_file():
+        raise VgtrajError(f"{ckpt}: no such checkpoint (train one with `vgtraj train` or pass --generated)")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}."))
+    try:  # a fresh folder, swapped in when complete: a rerun replaces the clips of the last run
+        generate_shards(ckpt=ckpt, num=num, seconds=seconds or 15.0, out=str(tmp), seed=seed)
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return [str(out_dir)]
+
+
+def pdf_rows(pdfs: dict[str, dict]) -> list[list]:
+    """Long-format rows (feature, bin_lo, bin_hi, label, density) for a W&B Table (well under 10k rows)."""
+    rows = []
+    for label, per_feature in pdfs.items():
+        for name, pdf in per_feature.items():
+            for lo, hi, d in zip(pdf["edges"][:-1], pdf["edges"][1:], pdf["density"]):
+                rows.append([name, float(lo), float(hi), label, float(d)])
+    return rows
+
+
+def wandb_payload(result: dict, pdfs: dict, figures: dict, prefix: str = "eval") -> dict:
+    """What one evaluation logs: scalars per feature, the figures as images, binned PDFs as a table."""
+    import wandb
+
+    payload = {f"{prefix}/mean_jsd": result["mean_jsd"], f"{prefix}/mean_jsd_floor": result["mean_jsd_floor"]}
+    for name, f in result["features"].items():
+        for key in ("jsd", "jsd_floor", "w1", "w1_floor", "ks"):
+            if f[key] is not None:
+                payload[f"{prefix}/{name}/{key}"] = f[key]
+    for side, values in result.get("safety", {}).items():
+        for key, v in values.items():
+            if isinstance(v, (int, float)) and v is not None:
+                payload[f"{prefix}/safety/{side}/{key}"] = v
+    for fig_name, fig in figures.items():
+        payload[f"{prefix}/figures/{fig_name}"] = wandb.Image(fig["fig"])
+    payload[f"{prefix}/pdfs"] = wandb.Table(columns=["feature", "bin_lo", "bin_hi", "set", "density"],
+                                            data=pdf_rows(pdfs))
+    return {k: v for k, v in payload.items() if v is not None}
+
+
+def score(real: Side, gen: Side, config: dict) -> tuple[dict, dict]:
+    """Divergences plus safety and permanence of both sides; also returns the binned PDFs."""
+    result = compare(real.stats, gen.stats, config)
+    result["safety"] = {"real": real.stats.safety, "generated": gen.stats.safety}
+    result["permanence"] = {"real": real.stats.permanence, "generated": gen.stats.permanence}
+    result["counts"] = {"real_clips": real.num_clips, "generated_clips": gen.num_clips,
+                        "real_frames": real.stats.num_frames, "generated_frames": gen.stats.num_frames,
+                        "real_skipped": real.skipped, "generated_skipped": gen.skipped}
+    pdfs = {"real": binned_pdfs(real.stats, config), "generated": binned_pdfs(gen.stats, config)}
+    return result, pdfs
+
+
+def evaluate(real, out: str | Path, generated=None, ckpt: str | None = None, num: int = 16,
+             seconds: float | None = None, seed: int = 0, config_path: str | None = None,
+             wandb_mode: str | None = None, progress: bool = True, title: str | None = None,
+             wandb_group: str | None = None, wandb_run=None) -> dict:
+    """Compare generated clips (shards, or ``num`` clips generated from ``ckpt``) with the real ones.
+
+    Writes ``metrics.json``, ``summary.md``, ``static|dynamics|lights.{png,svg}`` and ``report.html``
+    under ``out`` and logs to W&B (``wandb_run`` if given, else a run of its own; mode from
+    ``wandb_mode``, else $WANDB_MODE, default offline). Returns the metrics object.
+    """
+    from vgtraj.report.html import atomic_write, clips_gif, write_report
+    from vgtraj.report.plots import eval_figures
+
+    if (generated is None) == (ckpt is None):
+        raise VgtrajError("give exactly one of --generated SHARDS or --ckpt CKPT")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = load_config(config_path)
+    params = StatsParams.from_config(config)
+    real_side = load_side(real, "real", params, progress=progress)
+    if ckpt is not None:
+        generated = generate_clips(ckpt, num, seconds, seed, out / "generated")
+    gen_side = load_side(generated, "generated", params, progress=progress)
+
+    result, pdfs = score(real_side, gen_side, config)
+    result["inputs"] = {"real": real_side.sources, "generated": gen_side.sources, "ckpt": ckpt,
+                        "config": str(config_path or "conf/eval/default.yaml")}
+    figures = eval_figures(pdfs, config, result, out)
+    previews = {label: _preview_gif(side.previews, clips_gif) for label, side in
+                (("real", real_side), ("generated", gen_side))}
+    for label, gif in previews.items():
+        if gif:
+            (out / f"preview_{label}.gif").write_bytes(gif)
+    atomic_write(out / "summary.md", summary_table(result, config) + "\n")
+    result["wandb"] = _log_run(result, pdfs, figures, out, wandb_mode, wandb_group, wandb_run)
+    atomic_write(out / "metrics.json", json.dumps(result, indent=1, default=str))
+    extra = {"Safety": result["safety"], "Object permanence": result["permanence"]}
+    write_report(out / "report.html", title=title or f"vgtraj eval: {', '.join(gen_side.sources)[:120]}",
+                 result=result, config=config, figures={k: v["png"] for k, v in figures.items()},
+                 previews=previews, extra=extra)
+    import matplotlib.pyplot as plt
+
+    for fig in figures.values():
+        plt.close(fig["fig"])
+    return result
+
+
+def _preview_gif(clips, fallback) -> bytes:
+    """The rasterizer's preview writer when present (same look as `vgtraj preview`), else our own GIF."""
+    if not clips:
+        return b""
+    try:
+        from vgtraj.raster.preview import write_preview
+    except ImportError:
+        return fallback(clips)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "preview.gif"
+        try:
+            write_preview(clips, path, 3)
+            return path.read_bytes()
+        except (TypeError, OSError, VgtrajError) as exc:  # an interface mismatch must not sink the report
+            log.warning("raster preview failed (%s); using the built-in GIF writer", exc)
+            return fallback(clips)
+
+
+def _log_run(result, pdfs, figures, out: Path, mode, group, run) -> dict:
+    import wandb
+
+    mode = mode or os.environ.get("WANDB_MODE", "offline")
+    if mode == "disabled" and run is None:
+        return {"mode": "disabled"}
+    own = run is None
+    if own:
+        run = wandb.init(project=os.environ.get("WANDB_PROJECT", "vgtraj"), job_type="eval", mode=mode,
+                         dir=str(out), group=group, config={"inputs": result["inputs"]}, reinit="finish_previous")
+    run.log(wandb_payload(result, pdfs, figures))
+    run.summary.update({"mean_jsd": result["mean_jsd"], "mean_jsd_floor": result["mean_jsd_floor"]})
+    info = {"mode": mode, "run_id": run.id, "dir": str(getattr(run, "dir", out))}
+    if own:
+        run.finish()
+    return info
+
+
+def print_summary(result: dict, config_path: str | None = None) -> None:
+    print(summary_table(result, load_config(config_path)))

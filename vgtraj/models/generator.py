@@ -1,0 +1,239 @@
+"""LongVideoGAN-style low-resolution generator whose spatial plan follows the configured H×W.
+
+Time: filtered noise → per-frame mapping → w at every block's rate (low-pass + ×2 down, repeated) →
+six temporal residual blocks from 1/32 of the frame rate up to the full rate (×2 linear upsampling
+between them) → per-frame blocks → RGB. Every temporal operation is 'valid', so the network is fully
+convolutional in time: the frames [a, a+T) depend only on noise near them, which is what makes
+chunked synthesis of long videos exact. Time positions are tracked in output frames: level j holds
+samples at multiples of 2**j, and each level's needed range is derived back from the output frames.
+
+Space: a small base grid (long edge ≤ ``max_base``) doubled S times, each doubling followed by a
+centre crop to ceil(H / 2**k) × ceil(W / 2**k), so any H×W (portrait or landscape) comes out exactly.
+The last per-frame block does the final doubling; the temporal blocks do the others.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import torch
+from torch import nn
+
+from vgtraj.errors import VgtrajError
+from vgtraj.models.layers import (
+    EqConv3d,
+    EqLinear,
+    ModConv3d,
+    lowpass_fir,
+    upsample_space,
+    upsample_time_linear,
+)
+from vgtraj.models.noise import TemporalNoise
+
+Range = tuple[int, int]  # inclusive first and last position, in output frames
+
+
+def spatial_plan(height: int, width: int, max_base: int = 6) -> list[tuple[int, int]]:
+    """Grid sizes from the base to H×W: each is the next one halved and rounded up."""
+    doublings = 0
+    while math.ceil(max(height, width) / 2**doublings) > max_base:
+        doublings += 1
+    return [(math.ceil(height / 2**k), math.ceil(width / 2**k)) for k in range(doublings, -1, -1)]
+
+
+def block_ranges(num_frames: int, levels: int) -> list[Range]:
+    """Input range of the temporal block at each level (0 = full rate) for output frames [0, T).
+
+    A block loses 2 samples per side (two valid 3-tap convs); the level above must cover its input
+    once ×2 upsampled, on its own grid of multiples of 2**(j+1).
+    """
+    need_lo, need_hi = 0, num_frames - 1
+    ranges = []
+    for j in range(levels):
+        s = 2**j
+        lo = (need_lo // s) * s - 2 * s
+        hi = -(-need_hi // s) * s + 2 * s
+        ranges.append((lo, hi))
+        need_lo, need_hi = lo, hi
+    return ranges
+
+
+def w_ranges(blocks: list[Range], half_taps: int) -> list[Range]:
+    """Range of w to compute at each level: the block's own needs plus the filter support of the
+    level above (w_{j+1} = low-pass of w_j sampled at every other position)."""
+    out = [blocks[-1]]
+    for j in range(len(blocks) - 2, -1, -1):
+        s = 2**j
+        above = out[0]
+        out.insert(0, (min(blocks[j][0], above[0] - half_taps * s), max(blocks[j][1], above[1] + half_taps * s)))
+    return out
+
+
+class TemporalBlock(nn.Module):
+    """Residual block of two modulated 3×3×3 convs (valid in time), optional spatial ×2 first."""
+
+    def __init__(self, cin: int, cout: int, w_dim: int, kt: int, size: tuple[int, int] | None):
+        super().__init__()
+        self.size = size  # target H×W after the spatial ×2, or None
+        self.kt = kt
+        self.conv1 = ModConv3d(cin, cout, w_dim, (kt, 3, 3))
+        self.conv2 = ModConv3d(cout, cout, w_dim, (kt, 3, 3))
+        self.skip = EqConv3d(cin, cout, (1, 1, 1), bias=False) if cin != cout else None
+
+    def forward(self, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        if self.size is not None:
+            x = upsample_space(x, *self.size)
+        c = self.kt // 2
+        y = self.conv2(self.conv1(x, w), w[:, :, c: w.shape[2] - c])
+        skip = x[:, :, 2 * c: x.shape[2] - 2 * c]
+        if self.skip is not None:
+            skip = self.skip(skip)
+        return (y + skip) * (1 / math.sqrt(2))
+
+
+class Generator(nn.Module):
+    """Video generator: ``G(G.make_noise(B, T))`` → [B, 3, T, H, W] in roughly [-1, 1].
+
+    ``min_period``/``max_period`` set the noise filter bank (shorten them for fast CPU tests: the
+    noise padding is about the longest period). ``temporal_channels``/``frame_channels`` are the
+    full-width channel counts, scaled by ``width_mult``.
+    """
+
+    def __init__(self, height: int = 96, width: int = 54, width_mult: float = 1.0, noise_channels: int = 8,
+                 filters_per_channel: int = 128, w_dim: int = 1024, mapping_layers: int = 2,
+                 min_period=(40.0, 90.0), max_period=(1500.0, 3600.0),
+                 temporal_channels=(512, 512, 512, 512, 512, 256), frame_channels=(128, 64),
+                 max_base: int = 6, w_filter_taps: int = 13, mapping_lr_mul: float = 0.01,
+                 rgb_gain: float = 0.25):
+        super().__init__()
+        if height < 1 or width < 1:
+            raise VgtrajError(f"generator size must be positive, got {height}x{width}")
+        if w_filter_taps % 2 == 0:
+            raise ValueError("w_filter_taps must be odd so every level stays on the frame grid")
+        self.height, self.width, self.w_dim = height, width, w_dim
+        self.levels = len(temporal_channels)
+        self.temporal_stride = 2 ** (self.levels - 1)
+        self.rgb_gain = rgb_gain
+        ch = [max(1, round(c * width_mult)) for c in temporal_channels]
+        fch = [max(1, round(c * width_mult)) for c in frame_channels]
+
+        self.noise = TemporalNoise(noise_channels, filters_per_channel, min_period, max_period)
+        self.noise_channels = noise_channels
+        dims = [self.noise.out_channels] + [w_dim] * mapping_layers
+        self.mapping = nn.Sequential(*[EqLinear(a, b, lr_mul=mapping_lr_mul, activation="lrelu")
+                                       for a, b in zip(dims[:-1], dims[1:])])
+        kaiser = lowpass_fir(w_filter_taps, 0.25, window=("kaiser", 8.0))
+        self.register_buffer("w_filter", torch.tensor(kaiser, dtype=torch.float32), persistent=False)
+        self.w_half_taps = w_filter_taps // 2
+
+        # Spatial plan: the last frame block does the final doubling, temporal blocks the rest.
+        self.sizes = spatial_plan(height, width, max_base)
+        doublings = len(self.sizes) - 1
+        t_ups = max(0, doublings - 1)
+        if t_ups > self.levels:
+            raise VgtrajError(f"{height}x{width} needs {doublings} doublings; raise max_base (now {max_base})")
+        targets = iter(self.sizes[1:])
+        t_sizes = [next(targets) if k >= self.levels - t_ups else None for k in range(self.levels)]
+        f_sizes = [None] * (len(fch) - 1) + [next(targets, None)]
+
+        self.const = nn.Parameter(torch.randn(ch[0], *self.sizes[0]))
+        self.project = EqLinear(w_dim, ch[0])
+        cins = [ch[0]] + ch[:-1]
+        self.temporal_blocks = nn.ModuleList(
+            TemporalBlock(a, b, w_dim, 3, size) for a, b, size in zip(cins, ch, t_sizes))
+        fcins = [ch[-1]] + fch[:-1]
+        self.frame_blocks = nn.ModuleList(
+            TemporalBlock(a, b, w_dim, 1, size) for a, b, size in zip(fcins, fch, f_sizes))
+        self.to_rgb = ModConv3d(fch[-1], 3, w_dim, (1, 1, 1), demodulate=False, activation="linear")
+
+        # Noise bookkeeping: noise index = frame + pad_left; the right margin depends on T mod stride.
+        self._pad_left = -self._w_plan(self.temporal_stride)[0][0][0] + (self.noise.length - 1) // 2
+        self.num_extra_noise_frames = max(
+            self._noise_needed(t) - t for t in range(self.temporal_stride, 2 * self.temporal_stride))
+
+    # ---- time bookkeeping -------------------------------------------------------------------------
+    def _w_plan(self, num_frames: int) -> tuple[list[Range], list[Range]]:
+        blocks = block_ranges(num_frames, self.levels)
+        return w_ranges(blocks, self.w_half_taps), blocks
+
+    def _noise_needed(self, num_frames: int) -> int:
+        w0 = self._w_plan(num_frames)[0][0]
+        return w0[1] - w0[0] + self.noise.length
+
+    def num_frames_for(self, z: torch.Tensor) -> int:
+        if z.ndim != 3 or z.shape[1] != self.noise_channels:
+            raise VgtrajError(f"noise must be [batch, {self.noise_channels}, frames], got {tuple(z.shape)}")
+        num_frames = z.shape[2] - self.num_extra_noise_frames
+        if num_frames < 1:
+            raise VgtrajError(f"noise has {z.shape[2]} frames; at least {self.num_extra_noise_frames + 1} "
+                              "are needed (use G.make_noise)")
+        return num_frames
+
+    def make_noise(self, batch: int, num_frames: int, generator: torch.Generator | None = None,
+                   device=None) -> torch.Tensor:
+        """White noise for ``num_frames`` output frames (drawn on the generator's device, then moved)."""
+        draw_device = generator.device if generator is not None else device
+        shape = (batch, self.noise_channels, num_frames + self.num_extra_noise_frames)
+        return torch.randn(shape, generator=generator, device=draw_device).to(device or draw_device)
+
+    # ---- network ----------------------------------------------------------------------------------
+    def _w_pyramid(self, z: torch.Tensor, num_frames: int) -> tuple[list[torch.Tensor], list[Range]]:
+        """w at every level over the ranges the synthesis of frames [0, T) needs."""
+        wr, _ = self._w_plan(num_frames)
+        feats = self.noise(z[:, :, : self._noise_needed(num_frames)])  # [B, K, frames of wr[0]]
+        x = feats.transpose(1, 2)
+        x = x * torch.rsqrt(x.square().mean(dim=2, keepdim=True) + 1e-8)
+        ws = [self.mapping(x).transpose(1, 2)]  # [B, w_dim, n0]
+        kernel = self.w_filter.to(ws[0].dtype)[None, None].expand(self.w_dim, 1, -1)
+        for j in range(self.levels - 1):
+            s = 2**j
+            first = (wr[j + 1][0] - self.w_half_taps * s - wr[j][0]) // s
+            count = (wr[j + 1][1] - wr[j + 1][0]) // (2 * s) + 1
+            down = nn.functional.conv1d(ws[j][:, :, first:], kernel, stride=2, groups=self.w_dim)
+            ws.append(down[:, :, :count])
+        return ws, wr
+
+    def _synthesize(self, ws: list[torch.Tensor], wr: list[Range], start: int, num_frames: int) -> torch.Tensor:
+        """Frames [start, start+T) from a w pyramid; ``start`` must be a multiple of the temporal stride."""
+        blocks = [(lo + start, hi + start) for lo, hi in block_ranges(num_frames, self.levels)]
+
+        def w_at(j: int, lo: int, hi: int) -> torch.Tensor:
+            s = 2**j
+            first = (lo - wr[j][0]) // s
+            return ws[j][:, :, first: first + (hi - lo) // s + 1]
+
+        top = self.levels - 1
+        w_top = w_at(top, *blocks[top])
+        x = self.const[None, :, None] + self.project(w_top.transpose(1, 2)).transpose(1, 2)[..., None, None]
+        for k, block in enumerate(self.temporal_blocks):
+            j = top - k
+            lo, hi = blocks[j]
+            x = block(x, w_at(j, lo, hi))
+            if j > 0:  # ×2 in time, then keep exactly the range the next level needs
+                half = 2 ** (j - 1)
+                nlo, nhi = blocks[j - 1]
+                first = (nlo - (lo + 2 * 2**j)) // half
+                x = upsample_time_linear(x)[:, :, first: first + (nhi - nlo) // half + 1]
+        w_frames = w_at(0, start, start + num_frames - 1)
+        for block in self.frame_blocks:
+            x = block(x, w_frames)
+        return self.to_rgb(x, w_frames) * self.rgb_gain
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        """z [B, noise_channels, T + num_extra_noise_frames] → video [B, 3, T, H, W]."""
+        num_frames = self.num_frames_for(z)
+        ws, wr = self._w_pyramid(z, num_frames)
+        return self._synthesize(ws, wr, 0, num_frames)
+
+    def synthesize_chunks(self, z: torch.Tensor, chunk_frames: int = 256) -> Iterator[torch.Tensor]:
+        """G(z) in pieces of ≈chunk_frames (rounded to the temporal stride), memory bounded by the chunk.
+
+        The w pyramid (w_dim floats per frame) is computed once; each chunk recomputes only the
+        synthesis over its own receptive field, so the concatenation equals G(z).
+        """
+        num_frames = self.num_frames_for(z)
+        ws, wr = self._w_pyramid(z, num_frames)
+        step = max(self.temporal_stride, chunk_frames // self.temporal_stride * self.temporal_stride)
+        for start in range(0, num_frames, step):
+            yield self._synthesize(ws, wr, start, min(step, num_frames - start))

@@ -1,0 +1,159 @@
+"""Building blocks shared by the generator and the discriminator.
+
+Equalised learning rate (weights stored at unit variance, scaled at run time) keeps Adam's effective
+step the same for every layer; the modulated convolution applies a per-sample, per-time-step style,
+which is what lets one generator pass cover a video of any length.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy import signal
+from torch import nn
+
+LRELU_SLOPE = 0.2
+LRELU_GAIN = math.sqrt(2.0)
+
+
+def count_params(module: nn.Module) -> int:
+    """Number of trainable parameters (the figure the benchmarks report)."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+def activate(x: torch.Tensor, activation: str) -> torch.Tensor:
+    if activation == "lrelu":
+        return F.leaky_relu(x, LRELU_SLOPE) * LRELU_GAIN
+    if activation == "linear":
+        return x
+    raise ValueError(f"unknown activation {activation!r}")
+
+
+class EqLinear(nn.Module):
+    """Fully connected layer with equalised learning rate and an optional lr multiplier (mapping net)."""
+
+    def __init__(self, in_features: int, out_features: int, bias: bool = True, bias_init: float = 0.0,
+                 lr_mul: float = 1.0, activation: str = "linear"):
+        super().__init__()
+        self.weight = nn.Parameter(torch.randn(out_features, in_features) / lr_mul)
+        self.bias = nn.Parameter(torch.full((out_features,), float(bias_init) / lr_mul)) if bias else None
+        self.weight_gain = lr_mul / math.sqrt(in_features)
+        self.bias_gain = lr_mul
+        self.activation = activation
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        bias = None if self.bias is None else self.bias * self.bias_gain
+        return activate(F.linear(x, self.weight * self.weight_gain, bias), self.activation)
+
+
+class EqConv3d(nn.Module):
+    """Plain 3-D convolution with equalised lr; spatial 'same' padding, temporal padding optional."""
+
+    def __init__(self, in_channels: int, out_channels: int, kernel: tuple[int, int, int], bias: bool = True,
+                 activation: str = "linear", pad_time: bool = True):
+        super().__init__()
+        self.weight = nn.Parameter(torch.randn(out_channels, in_channels, *kernel))
+        self.bias = nn.Parameter(torch.zeros(out_channels)) if bias else None
+        self.weight_gain = 1.0 / math.sqrt(in_channels * math.prod(kernel))
+        kt, kh, kw = kernel
+        self.padding = (kt // 2 if pad_time else 0, kh // 2, kw // 2)
+        self.activation = activation
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = F.conv3d(x, self.weight * self.weight_gain, self.bias, padding=self.padding)
+        return activate(x, self.activation)
+
+
+class EqConv1d(nn.Module):
+    """1-D convolution over time with equalised lr ('same' padding), for the discriminator epilogue."""
+
+    def __init__(self, in_channels: int, out_channels: int, kernel: int, activation: str = "lrelu"):
+        super().__init__()
+        self.weight = nn.Parameter(torch.randn(out_channels, in_channels, kernel))
+        self.bias = nn.Parameter(torch.zeros(out_channels))
+        self.weight_gain = 1.0 / math.sqrt(in_channels * kernel)
+        self.activation = activation
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        pad = self.weight.shape[-1] // 2
+        return activate(F.conv1d(x, self.weight * self.weight_gain, self.bias, padding=pad), self.activation)
+
+
+class ModConv3d(nn.Module):
+    """StyleGAN2 modulated convolution with one style per sample *and time step*.
+
+    Input activations are scaled by the style of their own time step, then one ordinary conv3d runs
+    (shared weights, no grouped conv); demodulation uses the style at each output step. The temporal
+    axis is convolved 'valid' (no padding): the caller supplies extra context frames and the output
+    is ``kt - 1`` steps shorter, so no zero-padding edge ever reaches the video.
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, w_dim: int, kernel: tuple[int, int, int],
+                 demodulate: bool = True, activation: str = "lrelu"):
+        super().__init__()
+        self.affine = EqLinear(w_dim, in_channels, bias_init=1.0)
+        self.weight = nn.Parameter(torch.randn(out_channels, in_channels, *kernel))
+        self.bias = nn.Parameter(torch.zeros(out_channels))
+        self.weight_gain = 1.0 / math.sqrt(in_channels * math.prod(kernel))
+        self.kernel = kernel
+        self.demodulate = demodulate
+        self.activation = activation
+
+    def forward(self, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        """x [B,Cin,T,H,W], w [B,w_dim,T] (aligned with x) → [B,Cout,T-kt+1,H,W]."""
+        kt, kh, kw = self.kernel
+        styles = self.affine(w.transpose(1, 2)).transpose(1, 2)  # [B,Cin,T]
+        weight = self.weight * self.weight_gain
+        y = F.conv3d(x * styles[..., None, None], weight, padding=(0, kh // 2, kw // 2))
+        if self.demodulate:
+            t_out = y.shape[2]
+            s_out = styles[:, :, kt // 2: kt // 2 + t_out]  # style at each output step's centre
+            wsq = weight.float().square().sum(dim=(2, 3, 4))  # [Cout,Cin]
+            demod = torch.rsqrt(torch.einsum("oi,bit->bot", wsq, s_out.float().square()) + 1e-8)
+            y = y * demod.to(y.dtype)[..., None, None]
+        y = y + self.bias.to(y.dtype)[None, :, None, None, None]
+        return activate(y, self.activation)
+
+
+def lowpass_fir(taps: int, cutoff: float, window="hann") -> np.ndarray:
+    """Windowed-sinc low-pass, ``cutoff`` in cycles per sample (0 < cutoff < 0.5), unit DC gain."""
+    return signal.firwin(taps, cutoff * 2.0, window=window).astype(np.float64)
+
+
+def upsample_time_linear(x: torch.Tensor) -> torch.Tensor:
+    """×2 linear upsampling along dim 2 without padding: n samples → 2n-1 (originals plus midpoints)."""
+    mid = 0.5 * (x[:, :, :-1] + x[:, :, 1:])
+    inter = torch.stack([x[:, :, :-1], mid], dim=3).flatten(2, 3)
+    return torch.cat([inter, x[:, :, -1:]], dim=2)
+
+
+def upsample_space(x: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """×2 bilinear spatial upsampling of [B,C,T,H,W], then centre crop to (height, width)."""
+    x = F.interpolate(x, scale_factor=(1, 2, 2), mode="trilinear", align_corners=False)
+    return center_crop(x, height, width)
+
+
+def center_crop(x: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    top = (x.shape[-2] - height) // 2
+    left = (x.shape[-1] - width) // 2
+    if top < 0 or left < 0:
+        raise ValueError(f"cannot crop {tuple(x.shape[-2:])} to {(height, width)}")
+    return x[..., top: top + height, left: left + width]
+
+
+_FIR_1331 = torch.tensor([1.0, 3.0, 3.0, 1.0]) / 8.0
+
+
+def downsample_fir(x: torch.Tensor, time: bool) -> torch.Tensor:
+    """×2 downsampling of [B,C,T,H,W] in space (and time if asked) with the separable [1,3,3,1] FIR."""
+    f = _FIR_1331.to(device=x.device, dtype=x.dtype)
+    ft = f if time else torch.ones(1, device=x.device, dtype=x.dtype)
+    kernel = ft[:, None, None] * f[None, :, None] * f[None, None, :]
+    c = x.shape[1]
+    weight = kernel[None, None].expand(c, 1, *kernel.shape)
+    padding = (1 if time else 0, 1, 1)
+    stride = (2 if time else 1, 2, 2)
+    return F.conv3d(x, weight, stride=stride, padding=padding, groups=c)

@@ -1,0 +1,372 @@
+"""Scenario -> BEV clip: ego-centred, ego-up occupancy frames with exact (non-antialiased) colours.
+
+Why it is fast (>= 10k frames/s at 96x54 on real Waymo scenes, every map feature drawn):
+
+* The static map is drawn once per *tile* (a stretch of the ego's path ``map_tile_m`` across) into a
+  world-aligned single-channel canvas at ``map_supersample`` x the output resolution; each frame is then
+  one ``cv2.warpAffine`` with nearest sampling, which equals point-sampling the lanes at the pixel
+  centres to within 1/supersample px and never invents colours. Lane polylines are simplified once per
+  scene (thick cv2 lines overdraw a round joint at every vertex).
+* Agents and lights are transformed and culled for the whole clip at once with numpy; only boxes that
+  touch the frame reach ``cv2.fillConvexPoly`` (fixed-point vertices, ``SHIFT`` fractional bits, so a
+  box moving 0.1 px per frame moves by 0.1 px, not in 1-px jumps).
+
+Geometry follows ``vgtraj.shards.clip``: col = W/2 - y*ppm_across, row = H/2 - x*ppm_along, pixel (r, c)
+covers [c, c+1) x [r, r+1). A pixel takes a box's colour when its centre lies inside the box.
+``agent_px_angle`` is the box heading in the image, counter-clockwise from the +column axis with rows
+pointing down (an agent facing the ego's way has pi/2); ``agent_px_length/width`` are the box sides in
+pixels.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import cv2
+import numpy as np
+
+from vgtraj.raster.colors import agent_colors
+from vgtraj.raster.config import RasterConfig
+from vgtraj.raster.resample import ego_track, resample, wrap_angle
+from vgtraj.scenario import LightState, Scenario
+from vgtraj.shards.clip import Clip
+
+SHIFT = 8  # fractional bits of cv2 vertex coordinates
+_ONE = float(1 << SHIFT)
+_SIGNAL_COLOR = {LightState.RED: "red", LightState.YELLOW: "yellow", LightState.GREEN: "green"}
+_TILE_CACHE = 4
+
+
+class SceneRenderer:
+    """Per-scene state (resampled arrays, lane boxes, map tiles) shared by all clips of one scene."""
+
+    def __init__(self, scenario: Scenario, config: RasterConfig):
+        self.config = config
+        self.source_dt = scenario.dt
+        self.scene = sc = resample(scenario, config.fps)
+        self.ego_x, self.ego_y, self.ego_h, self.ego_valid = ego_track(sc)
+        h, w = config.height, config.width
+        self.half_along, self.half_across = h / 2 / config.ppm_along, w / 2 / config.ppm_across
+        self.scale = max(config.ppm_along, config.ppm_across) * config.map_supersample  # canvas px per m
+        self.margin = float(np.hypot(self.half_along, self.half_across)) + config.lane_width_m + 2 / self.scale
+        self._prepare_lanes(sc)
+        # The map canvas is single-channel. With grey background and lanes (the default) it holds the grey
+        # levels themselves and becomes RGB by a cheap GRAY2RGB; otherwise codes 0/1 go through a LUT.
+        bg, lane = config.palette["background"], config.palette["lane"]
+        self.grey_map = len(set(bg)) == 1 and len(set(lane)) == 1 and bg[0] != lane[0]
+        self.codes = (bg[0], lane[0]) if self.grey_map else (0, 1)
+        self.map_lut = np.zeros((256, 1, 3), np.uint8)
+        self.map_lut[0, 0], self.map_lut[1, 0] = bg, lane
+        self.tiles = _tile_frames(self.ego_x, self.ego_y, config.map_tile_m)
+        self._canvases: OrderedDict[int, tuple[np.ndarray, float, float]] = OrderedDict()
+
+    @property
+    def num_frames(self) -> int:
+        return self.scene.num_frames
+
+    # ---- static map -------------------------------------------------------------------------------
+    def _prepare_lanes(self, sc: Scenario) -> None:
+        """Keep the lanes near the ego's path, simplified to half a canvas pixel, concatenated with boxes.
+
+        Map polylines are densely sampled (WOMD: every ~0.5 m); thick cv2 lines overdraw a round joint at
+        every vertex, so dropping collinear vertices makes tile drawing several times cheaper. Only lanes
+        within reach of some frame are simplified (a WOMD map spans far more than one ego path).
+        """
+        keep = self.config.lane_types
+        lanes = [p for p, kind in zip(sc.lanes, sc.lane_types) if len(p) and (keep is None or kind in keep)]
+        self.lane_points, self.lane_starts, self.lane_ends, self.lane_boxes = _pack(lanes)
+        if not lanes:
+            return
+        reach = self.margin + self.config.lane_width_m
+        box = self.lane_boxes
+        near = ((box[:, 0] <= self.ego_x.max() + reach) & (box[:, 2] >= self.ego_x.min() - reach)
+                & (box[:, 1] <= self.ego_y.max() + reach) & (box[:, 3] >= self.ego_y.min() - reach))
+        origin = np.array([self.ego_x[0], self.ego_y[0]])
+        eps = 0.5 / self.scale
+        simple = []
+        for i in np.flatnonzero(near):
+            p = lanes[i].astype(np.float64) - origin  # float32 world coordinates would lose millimetres
+            if len(p) > 2:
+                p = cv2.approxPolyDP(p.astype(np.float32).reshape(-1, 1, 2), eps, False).reshape(-1, 2)
+            simple.append(p + origin)
+        self.lane_points, self.lane_starts, self.lane_ends, self.lane_boxes = _pack(simple)
+
+    def _canvas(self, tile: int) -> tuple[np.ndarray, float, float]:
+        """Map-code canvas (background, lanes) of one tile and its world origin (x0, y_top)."""
+        if tile in self._canvases:
+            self._canvases.move_to_end(tile)
+            return self._canvases[tile]
+        a, b = self.tiles[tile], self.tiles[tile + 1]
+        x0, x1 = self.ego_x[a:b].min() - self.margin, self.ego_x[a:b].max() + self.margin
+        y0, y1 = self.ego_y[a:b].min() - self.margin, self.ego_y[a:b].max() + self.margin
+        s = self.scale
+        canvas = np.full((int(np.ceil((y1 - y0) * s)) + 1, int(np.ceil((x1 - x0) * s)) + 1), self.codes[0], np.uint8)
+        pad = self.config.lane_width_m
+        box = self.lane_boxes
+        near = np.flatnonzero(
+            (box[:, 0] <= x1 + pad) & (box[:, 2] >= x0 - pad) & (box[:, 1] <= y1 + pad) & (box[:, 3] >= y0 - pad)
+        ) if len(box) else []
+        if len(near):
+            fixed = np.empty(self.lane_points.shape, np.int32)
+            fixed[:, 0] = np.rint(((self.lane_points[:, 0] - x0) * s - 0.5) * _ONE)
+            fixed[:, 1] = np.rint(((y1 - self.lane_points[:, 1]) * s - 0.5) * _ONE)
+            pts = [fixed[self.lane_starts[i]:self.lane_ends[i]] for i in near]
+            thickness = max(1, int(round(self.config.lane_width_m * s)))
+            cv2.polylines(canvas, pts, False, int(self.codes[1]), thickness=thickness, lineType=cv2.LINE_8,
+                          shift=SHIFT)
+        self._canvases[tile] = entry = (canvas, x0, y1)
+        if len(self._canvases) > _TILE_CACHE:
+            self._canvases.popitem(last=False)
+        return entry
+
+    def _draw_map(self, frames: np.ndarray) -> np.ndarray:
+        """The static map of ``frames`` as RGB [T,H,W,3]: one warp per frame, matrices built at once."""
+        cfg = self.config
+        h, w, s = cfg.height, cfg.width, self.scale
+        tile_of = np.searchsorted(self.tiles, frames, side="right") - 1
+        origin = np.array([self._canvas(int(k))[1:] for k in range(tile_of[0], tile_of[-1] + 1)])[tile_of - tile_of[0]]
+        c, sn = np.cos(self.ego_h[frames]), np.sin(self.ego_h[frames])
+        # destination pixel (j, i) has its centre at ego-frame x = (h/2 - 0.5 - i)/ppm_along,
+        # y = (w/2 - 0.5 - j)/ppm_across; world X = ex + c*x - sn*y, Y = ey + sn*x + c*y;
+        # canvas index u = (X - x0)*s - 0.5, v = (y_top - Y)*s - 0.5 (cv2 puts pixel centres on integers).
+        ka, kc = s / cfg.ppm_along, s / cfg.ppm_across
+        x_c, y_c = (h / 2 - 0.5) / cfg.ppm_along, (w / 2 - 0.5) / cfg.ppm_across
+        m = np.empty((len(frames), 2, 3))
+        m[:, 0, 0], m[:, 0, 1] = sn * kc, -c * ka
+        m[:, 1, 0], m[:, 1, 1] = c * kc, sn * ka
+        m[:, 0, 2] = s * (self.ego_x[frames] + c * x_c - sn * y_c - origin[:, 0]) - 0.5
+        m[:, 1, 2] = s * (origin[:, 1] - self.ego_y[frames] - sn * x_c - c * y_c) - 0.5
+        flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
+        codes = np.empty((len(frames) * h, w), np.uint8)
+        for k in range(len(frames)):
+            canvas = self._canvas(int(tile_of[k]))[0]
+            cv2.warpAffine(canvas, m[k], (w, h), dst=codes[k * h:(k + 1) * h], flags=flags,
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=int(self.codes[0]))
+        if self.grey_map:
+            rgb = cv2.cvtColor(codes, cv2.COLOR_GRAY2RGB)
+        else:
+            rgb = cv2.LUT(cv2.merge([codes, codes, codes]), self.map_lut)
+        return rgb.reshape(len(frames), h, w, 3)
+
+    # ---- clips ------------------------------------------------------------------------------------
+    def render(self, start: int = 0, num_frames: int | None = None, seed: int = 0, *, clip_id: str | None = None,
+               turning: bool | None = None, whole_scene: bool = False, with_truth: bool = True) -> Clip:
+        """Frames [start, start+num_frames) of the (resampled) scene as a Clip with truth and meta."""
+        cfg, sc = self.config, self.scene
+        if num_frames is None:
+            num_frames = min(cfg.clip_frames, sc.num_frames - start)
+        if not (0 <= start and num_frames > 0 and start + num_frames <= sc.num_frames):
+            raise ValueError(f"window [{start}, {start + num_frames}) outside scene of {sc.num_frames} frames")
+        frames = np.arange(start, start + num_frames)
+        t = num_frames
+        h, w = cfg.height, cfg.width
+        agents = self._agents(frames)
+        drawn = np.unique(agents["index"][agents["index"] != sc.ego])
+        order = np.concatenate([drawn, [sc.ego]])
+        color_of = np.zeros((sc.num_agents, 3), np.uint8)
+        color_of[drawn] = agent_colors(len(drawn), seed, cfg.palette)
+        color_of[sc.ego] = cfg.palette["ego"]
+        rgb = self._draw_map(frames)
+        corners, colour = agents["corners"], [tuple(c) for c in color_of[agents["index"]].tolist()]
+        for k, f in enumerate(agents["frame"].tolist()):  # sorted by frame, ego last within each frame
+            cv2.fillConvexPoly(rgb[f], corners[k], colour[k], cv2.LINE_8, SHIFT)
+        lights = self._lights(frames)
+        radius = int(round(cfg.light_diameter_m / 2 * min(cfg.ppm_along, cfg.ppm_across) * _ONE))
+        signal = {int(state): tuple(cfg.palette[name]) for state, name in _SIGNAL_COLOR.items()}
+        for k, f in enumerate(lights["frame"].tolist()):
+            cv2.circle(rgb[f], lights["center"][k], radius, signal[int(lights["state"][k])], -1, cv2.LINE_8, SHIFT)
+        ids = sc.agent_ids
+        meta = {
+            "clip_id": clip_id or f"{sc.id}_{start:05d}",
+            "source": sc.source,
+            "scenario_id": sc.id,
+            "height": h, "width": w,
+            "ppm_along": cfg.ppm_along, "ppm_across": cfg.ppm_across,
+            "fps": cfg.fps,
+            "num_frames": t,
+            "window_start": int(round(start / cfg.fps / self.source_dt)),
+            "window_start_s": round(start / cfg.fps, 6),
+            "window_m": [round(v, 6) for v in cfg.window_m],
+            "whole_scene": bool(whole_scene),
+            "turning": None if turning is None else bool(turning),
+            "seed": int(seed),
+            "raster_config": cfg.name,
+            "agent_colors": {str(ids[i]): color_of[i].tolist() for i in order},
+            "palette": {k: list(v) for k, v in cfg.palette.items()},
+        }
+        truth = self._truth(agents, lights) if with_truth else None
+        return Clip(key=_safe_key(meta["clip_id"]), frames=rgb, meta=meta, truth=truth)
+
+    def _agents(self, frames: np.ndarray) -> dict:
+        """Every (frame, agent) whose box touches the frame, with ego-frame and pixel geometry."""
+        cfg, sc = self.config, self.scene
+        ex, ey, eh = self.ego_x[frames], self.ego_y[frames], self.ego_h[frames]
+        c, s = np.cos(eh), np.sin(eh)
+        dx, dy = sc.x[:, frames] - ex, sc.y[:, frames] - ey
+        xe, ye = c * dx + s * dy, -s * dx + c * dy
+        radius = 0.5 * np.hypot(sc.length[:, frames], sc.width[:, frames])
+        cand = sc.valid[:, frames] & (np.abs(xe) <= self.half_along + radius) & (np.abs(ye) <= self.half_across + radius)
+        cand[sc.ego] = True  # the ego is always drawn (its pose is the camera's)
+        ai, fi = np.nonzero(cand)
+        is_ego = ai == sc.ego
+        # ego last within each frame so it is never hidden by an overlapping box
+        order = np.lexsort((is_ego, fi))
+        ai, fi, is_ego = ai[order], fi[order], is_ego[order]
+        gx = np.where(is_ego, 0.0, xe[ai, fi])
+        gy = np.where(is_ego, 0.0, ye[ai, fi])
+        gh = np.where(is_ego, 0.0, wrap_angle(sc.heading[ai, frames[fi]] - eh[fi]))
+        length = sc.length[ai, frames[fi]].astype(np.float64)
+        width = sc.width[ai, frames[fi]].astype(np.float64)
+        hold = is_ego & ~sc.valid[sc.ego, frames[fi]]  # interpolated ego frame: reuse a valid ego size
+        if hold.any():
+            valid_sizes = np.flatnonzero(sc.valid[sc.ego])
+            near = valid_sizes[np.abs(valid_sizes[None, :] - frames[fi][hold][:, None]).argmin(1)]
+            length[hold], width[hold] = sc.length[sc.ego, near], sc.width[sc.ego, near]
+        ch, sh = np.cos(gh), np.sin(gh)
+        sx = np.array([1, 1, -1, -1])[None, :] * (length / 2)[:, None]
+        sy = np.array([1, -1, -1, 1])[None, :] * (width / 2)[:, None]
+        cx = gx[:, None] + sx * ch[:, None] - sy * sh[:, None]
+        cy = gy[:, None] + sx * sh[:, None] + sy * ch[:, None]
+        h, w = cfg.height, cfg.width
+        col, row = w / 2 - cy * cfg.ppm_across, h / 2 - cx * cfg.ppm_along
+        visible = _visible_fraction(col, row, w, h)
+        keep = (visible > 0) | is_ego
+        pc, pr = w / 2 - gy * cfg.ppm_across, h / 2 - gx * cfg.ppm_along
+        return {
+            "index": ai[keep], "frame": fi[keep], "is_ego": is_ego[keep],
+            "x": gx[keep], "y": gy[keep], "heading": gh[keep], "length": length[keep], "width": width[keep],
+            "px_col": pc[keep], "px_row": pr[keep],
+            "px_angle": np.arctan2(ch * cfg.ppm_along, -sh * cfg.ppm_across)[keep],
+            "px_length": (length * np.hypot(ch * cfg.ppm_along, sh * cfg.ppm_across))[keep],
+            "px_width": (width * np.hypot(sh * cfg.ppm_along, ch * cfg.ppm_across))[keep],
+            "visible": visible[keep],
+            "corners": np.rint(np.stack([col - 0.5, row - 0.5], -1) * _ONE).astype(np.int32)[keep],
+        }
+
+    def _lights(self, frames: np.ndarray) -> dict:
+        """Every (frame, light) with a known state whose disc touches the frame."""
+        cfg, sc = self.config, self.scene
+        empty = {"index": np.zeros(0, int), "frame": np.zeros(0, int)}
+        if sc.num_lights == 0:
+            return empty
+        eh = self.ego_h[frames]
+        c, s = np.cos(eh), np.sin(eh)
+        dx = sc.lights_pos[:, 0:1] - self.ego_x[frames]
+        dy = sc.lights_pos[:, 1:2] - self.ego_y[frames]
+        xe, ye = c * dx + s * dy, -s * dx + c * dy
+        r = cfg.light_diameter_m / 2
+        state = sc.lights_state[:, frames]
+        on = (state > 0) & (np.abs(xe) < self.half_along + r) & (np.abs(ye) < self.half_across + r)
+        li, fi = np.nonzero(on)
+        if not len(li):
+            return empty
+        order = np.argsort(fi, kind="stable")
+        li, fi = li[order], fi[order]
+        lx, ly = xe[li, fi], ye[li, fi]
+        col, row = cfg.width / 2 - ly * cfg.ppm_across, cfg.height / 2 - lx * cfg.ppm_along
+        center = np.rint(np.stack([col - 0.5, row - 0.5], -1) * _ONE).astype(np.int32)
+        return {"index": li, "frame": fi, "x": lx, "y": ly, "px_col": col, "px_row": row,
+                "state": state[li, fi], "center": [tuple(p) for p in center.tolist()]}
+
+    def _truth(self, agents: dict, lights: dict) -> dict[str, np.ndarray]:
+        sc = self.scene
+        f32 = np.float32
+        truth = {
+            "agent_frame": agents["frame"].astype(np.int32),
+            "agent_id": sc.agent_ids[agents["index"]].astype(str),
+            "agent_type": sc.agent_types[agents["index"]].astype(np.int8),
+            "agent_is_ego": agents["is_ego"].astype(bool),
+        }
+        for key in ("x", "y", "heading", "length", "width", "px_col", "px_row", "px_angle", "px_length",
+                    "px_width", "visible"):
+            truth[f"agent_{key}"] = agents[key].astype(f32)
+        n = len(lights["index"])
+        truth["light_frame"] = lights["frame"].astype(np.int32)
+        truth["light_index"] = lights["index"].astype(np.int32)
+        for key in ("x", "y", "px_col", "px_row"):
+            truth[f"light_{key}"] = lights[key].astype(f32) if n else np.zeros(0, f32)
+        truth["light_state"] = lights["state"].astype(np.int8) if n else np.zeros(0, np.int8)
+        return truth
+
+
+def render_clip(scenario: Scenario, config: RasterConfig, start: int = 0, num_frames: int | None = None,
+                seed: int = 0, **kwargs) -> Clip:
+    """One clip from one scenario (``start``/``num_frames`` in frames at ``config.fps``)."""
+    return SceneRenderer(scenario, config).render(start, num_frames, seed, **kwargs)
+
+
+def _pack(lanes: list[np.ndarray]):
+    """Polylines -> (concatenated float64 points, start and end index of each, [L,4] boxes)."""
+    if not lanes:
+        return np.zeros((0, 2)), np.zeros(0, int), np.zeros(0, int), np.zeros((0, 4))
+    points = np.concatenate(lanes).astype(np.float64)
+    lengths = np.array([len(p) for p in lanes])
+    ends = np.cumsum(lengths)
+    starts = ends - lengths
+    box = np.concatenate([np.minimum.reduceat(points, starts), np.maximum.reduceat(points, starts)], 1)
+    return points, starts, ends, box
+
+
+def _tile_frames(x: np.ndarray, y: np.ndarray, size: float) -> np.ndarray:
+    """Frame indices where a new map tile starts (plus the end): each tile's ego path fits ``size``."""
+    starts = [0]
+    lo_x = hi_x = x[0]
+    lo_y = hi_y = y[0]
+    for f in range(1, len(x)):
+        lo_x, hi_x, lo_y, hi_y = min(lo_x, x[f]), max(hi_x, x[f]), min(lo_y, y[f]), max(hi_y, y[f])
+        if hi_x - lo_x > size or hi_y - lo_y > size:
+            starts.append(f)
+            lo_x = hi_x = x[f]
+            lo_y = hi_y = y[f]
+    return np.array(starts + [len(x)])
+
+
+def _visible_fraction(col: np.ndarray, row: np.ndarray, w: int, h: int) -> np.ndarray:
+    """Share of each quad's area ([K,4] corners in pixels) inside [0,w] x [0,h] (exact).
+
+    Boxes fully inside are 1; the rest are clipped against the four frame edges at once
+    (vectorised Sutherland-Hodgman, at most 8 vertices survive) and measured with the shoelace formula.
+    """
+    inside = (col >= 0).all(1) & (col <= w).all(1) & (row >= 0).all(1) & (row <= h).all(1)
+    out = inside.astype(np.float64)
+    part = np.flatnonzero(~inside)
+    if not len(part):
+        return out
+    poly = np.stack([col[part], row[part]], -1)  # [K, M, 2]
+    count = np.full(len(part), 4)
+    full_area = _shoelace(poly, count)
+    for axis, bound, sign in ((0, 0.0, 1.0), (0, float(w), -1.0), (1, 0.0, 1.0), (1, float(h), -1.0)):
+        m = poly.shape[1]
+        slot = np.arange(m)[None, :]
+        used = slot < count[:, None]
+        nxt = np.where(slot + 1 < count[:, None], slot + 1, 0)
+        other = np.take_along_axis(poly, nxt[..., None], 1)
+        d_cur = sign * (poly[..., axis] - bound)
+        d_nxt = sign * (other[..., axis] - bound)
+        cur_in, nxt_in = d_cur >= 0, d_nxt >= 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(cur_in != nxt_in, d_cur / (d_cur - d_nxt), 0.0)
+        cross = poly + (other - poly) * t[..., None]
+        pts = np.stack([poly, cross], 2).reshape(len(part), 2 * m, 2)
+        keep = np.stack([used & cur_in, used & (cur_in != nxt_in)], 2).reshape(len(part), 2 * m)
+        order = np.argsort(~keep, axis=1, kind="stable")[:, :8]
+        poly = np.take_along_axis(pts, order[..., None], 1)
+        count = keep.sum(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(full_area > 0, _shoelace(poly, count) / full_area, 0.0)
+    out[part] = np.clip(frac, 0.0, 1.0)
+    return out
+
+
+def _shoelace(poly: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Area of polygons stored as the first ``count`` rows of ``poly`` [K, M, 2]."""
+    slot = np.arange(poly.shape[1])[None, :]
+    nxt = np.where(slot + 1 < count[:, None], slot + 1, 0)
+    other = np.take_along_axis(poly, nxt[..., None], 1)
+    cross = poly[..., 0] * other[..., 1] - other[..., 0] * poly[..., 1]
+    return 0.5 * np.abs(np.where(slot < count[:, None], cross, 0.0).sum(1))
+
+
+def _safe_key(text: str) -> str:
+    """WebDataset keys must not contain dots (they start the extension) or slashes."""
+    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in text)

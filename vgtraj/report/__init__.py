@@ -1,0 +1,1 @@
+"""Reports: paper-style PDF figures (``plots``) and the self-contained report.html (``html``)."""

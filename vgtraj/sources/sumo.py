@@ -1,0 +1,467 @@
+"""SUMO as the embedded scene source: simulated traffic written as ScenarioNet-compatible pickles.
+
+Each network runs in its own spawned process (one libsumo per process: a second ``start`` in the same
+process silently replaces the first). A network is generated, filled with seeded random demand, warmed
+up, then recorded in windows of ``seconds``; each window yields scenes around different egos that have
+enough traffic nearby. SUMO reports the front-bumper centre and a compass angle (0 = north, clockwise):
+box centre = front - L/2 (sin a, cos a), math heading = radians(90 - a). Everything is seeded, so the
+same seed gives byte-identical pickles.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import os
+import pickle
+import tempfile
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from vgtraj.errors import InputError, VgtrajError
+from vgtraj.scenario import LightState
+
+log = logging.getLogger(__name__)
+
+SUMMARY_FILE = "dataset_summary.pkl"
+MAPPING_FILE = "dataset_mapping.pkl"
+CYCLIST_CLASSES = {"bicycle", "motorcycle", "moped"}
+
+# SUMO signal character -> (LightState, ScenarioNet state, ScenarioNet state on a turn-only lane)
+SIGNAL_CODES = {
+    "r": (LightState.RED, "LANE_STATE_STOP", "LANE_STATE_ARROW_STOP"),
+    "u": (LightState.RED, "LANE_STATE_STOP", "LANE_STATE_ARROW_STOP"),  # red+amber: still stop
+    "s": (LightState.RED, "LANE_STATE_FLASHING_STOP", "LANE_STATE_FLASHING_STOP"),  # stop, then go
+    "y": (LightState.YELLOW, "LANE_STATE_CAUTION", "LANE_STATE_ARROW_CAUTION"),
+    "o": (LightState.YELLOW, "LANE_STATE_FLASHING_CAUTION", "LANE_STATE_FLASHING_CAUTION"),
+    "G": (LightState.GREEN, "LANE_STATE_GO", "LANE_STATE_ARROW_GO"),
+    "g": (LightState.GREEN, "LANE_STATE_GO", "LANE_STATE_ARROW_GO"),
+    "O": (LightState.UNKNOWN, "LANE_STATE_UNKNOWN", "LANE_STATE_UNKNOWN"),
+}
+
+
+def _mix():
+    # [mean, sd, min, max] in metres; vclass is SUMO's vehicle class
+    return {
+        "passenger": {"share": 0.62, "length": [4.5, 0.35, 3.6, 5.3], "width": [1.8, 0.08, 1.6, 2.0],
+                      "height": [1.5, 0.1, 1.3, 1.8]},
+        "van": {"share": 0.12, "vclass": "delivery", "length": [5.6, 0.5, 4.8, 6.9],
+                "width": [2.0, 0.07, 1.85, 2.2], "height": [2.3, 0.2, 1.9, 2.8]},
+        "truck": {"share": 0.09, "length": [9.0, 2.5, 6.0, 16.5], "width": [2.45, 0.05, 2.3, 2.55],
+                  "height": [3.4, 0.3, 2.8, 4.0]},
+        "bus": {"share": 0.06, "length": [12.0, 0.8, 10.5, 13.5], "width": [2.55, 0.03, 2.5, 2.6],
+                "height": [3.1, 0.1, 2.9, 3.3]},
+        "motorcycle": {"share": 0.06, "length": [2.1, 0.15, 1.8, 2.5], "width": [0.8, 0.06, 0.7, 0.95],
+                       "height": [1.4, 0.1, 1.2, 1.6]},
+        "bicycle": {"share": 0.05, "length": [1.7, 0.1, 1.5, 1.9], "width": [0.6, 0.05, 0.5, 0.7],
+                    "height": [1.7, 0.1, 1.5, 1.9]},
+    }
+
+
+@dataclass
+class SumoConfig:
+    """Every knob of SUMO scene generation; conf/sumo/*.yaml presets override these, CLI flags override those."""
+
+    networks: int = 2
+    scenes_per_network: int = 5
+    seconds: float = 15.0  # length of one scene
+    seed: int = 0
+    step_length: float = 0.1  # s; also the scene's dt
+    warmup: float = 200.0  # s simulated before the first window, so the network is full
+    net_kinds: list = field(default_factory=lambda: ["grid", "spider", "random", "perturbed_grid"])
+    net: dict = field(default_factory=lambda: {
+        "grid_number": [3, 5], "grid_length": [100.0, 200.0],
+        "spider_arms": [3, 6], "spider_circles": [2, 4], "spider_radius": [80.0, 150.0],
+        "rand_iterations": [25, 50], "rand_min_distance": [80.0, 120.0], "rand_max_distance": [150.0, 250.0],
+        "perturb": [8.0, 20.0],  # sd (m) of the perturbed grid's node offsets
+        "max_lanes": 3, "speed": 13.89, "tls_threshold": 40, "tls_type": "actuated",
+    })
+    demand: dict = field(default_factory=lambda: {
+        "period": [0.4, 0.7], "fringe_factor": 5, "min_trip_distance": 100.0, "num_vtypes": 40, "mix": _mix(),
+    })
+    ego_classes: list = field(default_factory=lambda: ["passenger", "delivery"])
+    ego_radius: float = 50.0  # m; neighbours counted within this radius of the ego (middle frame)
+    min_neighbors: int = 4  # an ego needs at least this many other agents within ego_radius
+    ego_min_travel: float = 5.0  # m the ego must move during its scene
+    egos_per_window: int = 2  # scenes cut around different egos from one recorded window
+    max_record_factor: float = 3.0  # give up on a network after recording factor * scenes * seconds
+    agent_radius: float = 100.0  # m; agents that come this close to the ego are kept
+    map_radius: float = 150.0  # m; lanes and signals this close to the ego's path are kept
+    lane_spacing: float = 1.0  # m between resampled lane centre-line points
+    time_to_teleport: float = 120.0  # s a jammed vehicle waits before SUMO teleports it (marked invalid)
+
+    def validate(self, where: str = "config") -> SumoConfig:
+        if self.networks < 1 or self.scenes_per_network < 1:
+            raise VgtrajError(f"{where}: networks and scenes_per_network must be >= 1")
+        if not (self.seconds > 0 and self.step_length > 0 and self.warmup >= 0):
+            raise VgtrajError(f"{where}: seconds and step_length must be > 0, warmup >= 0")
+        from vgtraj.sources.sumo_net import NET_KINDS
+
+        bad = [k for k in self.net_kinds if k not in NET_KINDS]
+        if bad or not self.net_kinds:
+            raise VgtrajError(f"{where}: net_kinds {bad or '[]'} not in {list(NET_KINDS)}")
+        return self
+
+
+def _merge(base: dict, over: dict, where: str, prefix: str = "") -> dict:
+    """Deep-merge ``over`` into ``base``; unknown keys are an error (typos must not pass silently)."""
+    out = dict(base)
+    for key, value in over.items():
+        if key not in base and prefix != "demand.mix.":
+            raise VgtrajError(f"{where}: unknown key {prefix}{key!r}; known: {', '.join(sorted(base))}")
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            out[key] = _merge(base[key], value, where, f"{prefix}{key}.")
+        else:
+            out[key] = value
+    return out
+
+
+def load_config(path=None, **overrides) -> SumoConfig:
+    """Defaults, then the YAML preset at ``path``, then non-None ``overrides`` (CLI flags)."""
+    values = asdict(SumoConfig())
+    if path is not None:
+        import yaml
+
+        try:
+            data = yaml.safe_load(Path(path).read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise InputError(path, f"cannot read SUMO preset: {exc}") from None
+        if not isinstance(data, dict):
+            raise InputError(path, "a SUMO preset must be a mapping of knob: value")
+        values = _merge(values, data, str(path))
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    return SumoConfig(**{f.name: values[f.name] for f in fields(SumoConfig)}).validate(str(path or "config"))
+
+
+# ---------------------------------------------------------------- simulation (runs in a worker process)
+
+
+@dataclass
+class Window:
+    """One recorded window: per-vehicle arrays [N, F] (box centres, math headings) and signal strings."""
+
+    start: float  # simulation time of frame 0
+    ids: list
+    static: list  # per vehicle (vclass, length, width, height)
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    valid: np.ndarray
+    signals: dict  # tls id -> list of F state strings
+
+
+def _record_window(ls, frames: int, static: dict, tls_ids: list) -> Window:
+    """Step ``frames`` times, collecting subscribed vehicle states; teleported vehicles become invalid."""
+    from libsumo import constants as tc
+
+    start = ls.simulation.getTime()
+    rows: dict[str, np.ndarray] = {}
+    gone: set[str] = set()
+    signals = {tl: [] for tl in tls_ids}
+    for f in range(frames):
+        ls.simulation.step()
+        for vid in ls.simulation.getDepartedIDList():
+            _subscribe(ls, vid, static)
+        gone.update(ls.simulation.getStartingTeleportIDList())
+        gone.update(ls.simulation.getCollidingVehiclesIDList())
+        for vid, res in ls.vehicle.getAllSubscriptionResults().items():
+            if vid in gone:
+                continue
+            px, py = res[tc.VAR_POSITION]
+            if abs(px) > 1e7 or abs(py) > 1e7:  # SUMO's INVALID_DOUBLE_VALUE while off the network
+                continue
+            row = rows.get(vid)
+            if row is None:
+                row = rows[vid] = np.zeros((frames, 5), np.float64)
+            row[f] = (px, py, res[tc.VAR_ANGLE], res[tc.VAR_SPEED], 1.0)
+        for tl in tls_ids:
+            signals[tl].append(ls.trafficlight.getRedYellowGreenState(tl))
+    ids = sorted(rows, key=lambda v: (len(v), v))
+    arr = np.stack([rows[v] for v in ids]) if ids else np.zeros((0, frames, 5))
+    lengths = np.array([static[v][1] for v in ids], np.float64)[:, None]
+    angle = np.radians(arr[..., 2])
+    x = arr[..., 0] - lengths / 2 * np.sin(angle)
+    y = arr[..., 1] - lengths / 2 * np.cos(angle)
+    heading = np.radians(90.0 - arr[..., 2])
+    heading = (heading + np.pi) % (2 * np.pi) - np.pi
+    return Window(start=start, ids=ids, static=[static[v] for v in ids], x=x, y=y, heading=heading,
+                  speed=arr[..., 3], valid=arr[..., 4] > 0, signals=signals)
+
+
+def _subscribe(ls, vid: str, static: dict) -> None:
+    from libsumo import constants as tc
+
+    ls.vehicle.subscribe(vid, [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED])
+    static[vid] = (ls.vehicle.getVehicleClass(vid), ls.vehicle.getLength(vid), ls.vehicle.getWidth(vid),
+                   ls.vehicle.getHeight(vid))
+
+
+def _pick_egos(win: Window, cfg: SumoConfig, used: set, rng: np.random.Generator) -> list[int]:
+    """Indices of up to ``egos_per_window`` unused egos, valid throughout, moving, with enough traffic."""
+    mid = win.valid.shape[1] // 2
+    full = win.valid.all(axis=1)
+    travel = np.hypot(win.x[:, -1] - win.x[:, 0], win.y[:, -1] - win.y[:, 0])
+    here = win.valid[:, mid]
+    cands = []
+    for i, vid in enumerate(win.ids):
+        if not full[i] or vid in used or win.static[i][0] not in cfg.ego_classes or travel[i] < cfg.ego_min_travel:
+            continue
+        d = np.hypot(win.x[here, mid] - win.x[i, mid], win.y[here, mid] - win.y[i, mid])
+        if int((d <= cfg.ego_radius).sum()) - 1 >= cfg.min_neighbors:
+            cands.append(i)
+    if not cands:
+        return []
+    take = min(cfg.egos_per_window, len(cands))
+    return sorted(int(i) for i in rng.choice(cands, size=take, replace=False))
+
+
+def _scene_dict(win: Window, ego: int, smap, cfg: SumoConfig, scene_id: str, info: dict) -> dict:
+    """The ScenarioNet layout (builtins and numpy arrays only) for the scene around ``ego``."""
+    from scipy.spatial import cKDTree
+
+    frames = win.valid.shape[1]
+    ex, ey = win.x[ego], win.y[ego]
+    near = win.valid & (np.hypot(win.x - ex, win.y - ey) <= cfg.agent_radius)
+    keep = [i for i in range(len(win.ids)) if near[i].any()]
+    tracks = {}
+    for i in keep:
+        vid = win.ids[i]
+        vclass, length, width, height = win.static[i]
+        valid = win.valid[i]
+        kind = "CYCLIST" if vclass in CYCLIST_CLASSES else "VEHICLE"
+        h = win.heading[i]
+
+        def col(values, valid=valid):
+            return np.where(valid, values, 0.0).astype(np.float32)
+
+        position = np.stack([col(win.x[i]), col(win.y[i]), np.zeros(frames, np.float32)], axis=1)
+        velocity = np.stack([col(win.speed[i] * np.cos(h)), col(win.speed[i] * np.sin(h))], axis=1)
+        tracks[vid] = {
+            "type": kind,
+            "state": {
+                "position": position, "heading": col(h), "velocity": velocity,
+                "length": col(np.full(frames, length)), "width": col(np.full(frames, width)),
+                "height": col(np.full(frames, height)), "valid": valid.copy(),
+            },
+            "metadata": {"track_length": frames, "type": kind, "object_id": vid, "dataset": "sumo",
+                         "sumo_vclass": vclass},
+        }
+    path = np.stack([ex, ey], axis=1)[:: max(1, int(round(1.0 / cfg.step_length)))]
+    lane_ids = list(smap.lanes)
+    owner = np.concatenate([np.full(len(smap.lanes[k][1]), j) for j, k in enumerate(lane_ids)])
+    tree = cKDTree(np.concatenate([smap.lanes[k][1] for k in lane_ids]))
+    hit = sorted({int(owner[p]) for ps in tree.query_ball_point(path, cfg.map_radius) for p in ps})
+    map_features = {}
+    for j in hit:
+        kind, pts, width, speed = smap.lanes[lane_ids[j]]
+        poly = np.concatenate([pts, np.zeros((len(pts), 1))], axis=1).astype(np.float32)
+        map_features[lane_ids[j]] = {"type": kind, "polyline": poly, "width": float(width),
+                                     "speed_limit_kmh": float(speed * 3.6)}
+    lights = {}
+    for light in smap.lights:
+        sp = np.asarray(light.stop_point)
+        if np.hypot(*(path - sp).T).min() > cfg.map_radius:
+            continue
+        raw = [s[light.link_index] for s in win.signals[light.tls]]
+        codes = [SIGNAL_CODES.get(c, SIGNAL_CODES["O"]) for c in raw]
+        lights[light.id] = {
+            "type": "TRAFFIC_LIGHT",
+            "lane": light.lane,
+            "stop_point": np.array([sp[0], sp[1], 0.0], np.float32),
+            "state": {"object_state": [c[2] if light.arrow else c[1] for c in codes], "sumo_state": raw},
+            "metadata": {"track_length": frames, "type": "TRAFFIC_LIGHT", "object_id": light.id,
+                         "dataset": "sumo", "tls_id": light.tls, "link_index": light.link_index},
+        }
+    sdc = win.ids[ego]
+    metadata = {
+        "ts": (np.arange(frames) * cfg.step_length).astype(np.float32),
+        "metadrive_processed": False, "coordinate": "sumo", "sdc_id": sdc, "dataset": "sumo",
+        "scenario_id": scene_id, "source_file": info["source_file"], "track_length": frames,
+        "current_time_index": 0, "sdc_track_index": list(tracks).index(sdc), "objects_of_interest": [],
+        "tracks_to_predict": {}, "sim_time": float(win.start), **info["extra"],
+    }
+    metadata["object_summary"] = {k: _object_summary(t, k) for k, t in tracks.items()}
+    metadata["number_summary"] = _number_summary(metadata["object_summary"], lights, map_features)
+    return {"id": scene_id, "version": info["version"], "length": frames, "tracks": tracks,
+            "dynamic_map_states": lights, "map_features": map_features, "metadata": metadata}
+
+
+def _object_summary(track: dict, oid: str) -> dict:
+    valid = track["state"]["valid"]
+    pos = track["state"]["position"][valid, :2]
+    runs = np.flatnonzero(np.diff(np.concatenate([[0], valid.astype(int), [0]])))
+    return {"type": track["type"], "object_id": oid, "track_length": int(len(valid)),
+            "moving_distance": float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()),
+            "valid_length": int(valid.sum()), "continuous_valid_length": int(runs[1] - runs[0]) if len(runs) else 0}
+
+
+def _number_summary(objects: dict, lights: dict, map_features: dict) -> dict:
+    types = sorted({o["type"] for o in objects.values()})
+    moving = [o for o in objects.values() if o["moving_distance"] > 1.0]
+    return {
+        "object_types": types, "num_objects": len(objects), "num_moving_objects": len(moving),
+        "num_objects_each_type": {t: sum(o["type"] == t for o in objects.values()) for t in types},
+        "num_moving_objects_each_type": {t: sum(o["type"] == t for o in moving) for t in types},
+        "num_traffic_lights": len(lights), "num_map_features": len(map_features),
+        "dynamic_object_states_types": ["TRAFFIC_LIGHT"] if lights else [],
+    }
+
+
+def _write_pickle(path: Path, obj) -> None:
+    """tmp + rename, so a reader never sees half a file."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as fh:
+        pickle.dump(obj, fh, protocol=4)
+    os.replace(tmp, path)
+
+
+def simulate_network(cfg: SumoConfig, index: int, out_dir: Path, progress=None) -> list[tuple[str, dict]]:
+    """Generate, simulate and cut one network; returns (file name, metadata) of each scene written."""
+    import libsumo as ls
+
+    from vgtraj.sources import sumo_net
+
+    rng = np.random.default_rng([cfg.seed, index])
+    kind = cfg.net_kinds[int(rng.integers(len(cfg.net_kinds)))]
+    net_seed, demand_seed, sim_seed = (int(s) for s in rng.integers(1, 2**31 - 1, size=3))
+    frames = int(round(cfg.seconds / cfg.step_length))
+    budget = cfg.max_record_factor * cfg.scenes_per_network * cfg.seconds
+    written: list[tuple[str, dict]] = []
+    with tempfile.TemporaryDirectory(prefix="vgtraj-sumo-") as tmp:
+        tmp = Path(tmp)
+        net_path, net_params = sumo_net.build_network(kind, rng, cfg, tmp, net_seed)
+        routes, dem_params = sumo_net.build_demand(net_path, rng, cfg, tmp, demand_seed, cfg.warmup + budget)
+        smap = sumo_net.read_map(net_path, cfg.lane_spacing)
+        ls.start([sumo_net.sumo_binary("sumo"), "-n", str(net_path), "-r", str(routes),
+                  "--step-length", str(cfg.step_length), "--seed", str(sim_seed),
+                  "--time-to-teleport", str(cfg.time_to_teleport), "--no-step-log", "--no-warnings",
+                  "--xml-validation", "never", "--ignore-route-errors"])
+        try:
+            info = {"version": f"SUMO {ls.getVersion()[1].split()[-1]}",
+                    "source_file": f"sumo:seed={cfg.seed}:network={index}",
+                    "extra": {"seed": cfg.seed, "network_index": index, "network_kind": kind,
+                              "network_params": net_params, "demand_params": dem_params,
+                              "warmup": float(cfg.warmup)}}
+            tls_ids = sorted({light.tls for light in smap.lights})
+            static: dict = {}
+            if cfg.warmup > 0:
+                ls.simulation.step(cfg.warmup)
+            for vid in ls.vehicle.getIDList():
+                _subscribe(ls, vid, static)
+            used: set[str] = set()
+            while len(written) < cfg.scenes_per_network and ls.simulation.getTime() - cfg.warmup < budget:
+                if ls.simulation.getMinExpectedNumber() == 0:
+                    break
+                win = _record_window(ls, frames, static, tls_ids)
+                for ego in _pick_egos(win, cfg, used, rng):
+                    if len(written) >= cfg.scenes_per_network:
+                        break
+                    used.add(win.ids[ego])
+                    scene_id = f"{cfg.seed}-{index:03d}-{len(written):03d}"
+                    scene = _scene_dict(win, ego, smap, cfg, scene_id, info)
+                    name = f"sd_sumo_{scene_id}.pkl"
+                    _write_pickle(out_dir / name, scene)
+                    written.append((name, _summary_entry(scene["metadata"])))
+                    if progress is not None:
+                        progress.put(1)
+        finally:
+            ls.close()
+    if len(written) < cfg.scenes_per_network:
+        log.warning("network %d (%s): only %d of %d scenes found egos with >= %d neighbours",
+                    index, kind, len(written), cfg.scenes_per_network, cfg.min_neighbors)
+    return written
+
+
+def _summary_entry(metadata: dict) -> dict:
+    """ScenarioNet stores the summary with arrays as lists."""
+    entry = copy.deepcopy(metadata)
+    entry["ts"] = [float(t) for t in metadata["ts"]]
+    return entry
+
+
+# ---------------------------------------------------------------- driver (parent process)
+
+_QUEUE = None
+
+
+def _init_worker(queue) -> None:
+    global _QUEUE
+    _QUEUE = queue
+    logging.basicConfig(level=logging.WARNING, format="%(message)s")
+
+
+def _worker(cfg: SumoConfig, index: int, out_dir: str):
+    try:
+        return "ok", simulate_network(cfg, index, Path(out_dir), _QUEUE)
+    except Exception as exc:  # custom exceptions do not all survive pickling: send the message
+        return "error", f"{type(exc).__name__}: {exc}"
+
+
+def generate_scenes(out_dir, networks: int = 1, scenes_per_network: int = 2, seconds: float = 15.0, seed: int = 0,
+                    config=None, workers: int | None = None, progress: bool = True, **overrides) -> list[Path]:
+    """Simulate ``networks`` networks in parallel processes; write ``scenes_per_network`` scenes each.
+
+    ``config`` is a SumoConfig, a preset YAML path, or None (defaults); the explicit arguments and
+    ``overrides`` (any SumoConfig field) win over it. Returns the scene pickles written, in order;
+    ``dataset_summary.pkl`` and ``dataset_mapping.pkl`` make ``out_dir`` a ScenarioNet database.
+    """
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    explicit = {"networks": networks, "scenes_per_network": scenes_per_network, "seconds": seconds,
+                "seed": seed, **overrides}
+    if isinstance(config, SumoConfig):
+        cfg = SumoConfig(**{**asdict(config), **{k: v for k, v in explicit.items() if v is not None}}).validate()
+    else:
+        cfg = load_config(config, **explicit)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    workers = max(1, min(workers or os.cpu_count() or 1, cfg.networks))
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    results: dict[int, list] = {}
+    total = cfg.networks * cfg.scenes_per_network
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(queue,), maxtasksperchild=1) as pool, \
+            tqdm(total=total, desc="sumo scenes", unit="scene", disable=not progress) as bar:
+        pending = {i: pool.apply_async(_worker, (cfg, i, str(out))) for i in range(cfg.networks)}
+        while pending:
+            try:
+                bar.update(queue.get(timeout=0.1))
+            except Exception:  # queue.Empty
+                pass
+            for i in [i for i, r in pending.items() if r.ready()]:
+                status, value = pending.pop(i).get()
+                if status == "error":
+                    pool.terminate()
+                    raise VgtrajError(f"SUMO network {i} (seed {cfg.seed}): {value}")
+                results[i] = value
+        while not queue.empty():
+            bar.update(queue.get())
+    entries = [e for i in sorted(results) for e in results[i]]
+    _write_index(out, entries)
+    return [out / name for name, _ in entries]
+
+
+def _write_index(out: Path, entries: list[tuple[str, dict]]) -> None:
+    """dataset_summary.pkl (file -> metadata) and dataset_mapping.pkl (file -> sub-folder, "" here).
+
+    Entries of earlier runs into the same folder are kept when their pickles still exist.
+    """
+    summary = {}
+    old = out / SUMMARY_FILE
+    if old.exists():
+        try:
+            from vgtraj.sources.scenarionet import load_pickle  # the restricted unpickler
+
+            previous = load_pickle(old)
+            summary = {k: v for k, v in previous.items() if (out / k).exists()} if isinstance(previous, dict) else {}
+        except Exception:  # an unreadable or foreign index is rebuilt from this run only
+            summary = {}
+    summary.update(dict(entries))
+    summary = dict(sorted(summary.items()))
+    _write_pickle(old, summary)
+    _write_pickle(out / MAPPING_FILE, {k: "" for k in summary})

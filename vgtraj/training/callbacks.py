@@ -1,0 +1,188 @@
+"""Training-time side jobs: checkpoints, the W&B logger, the real-vs-generated panel, FVD.
+
+All intervals count iterations (``trainer.global_step``, which VideoGAN keeps equal to G steps).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
+
+log = logging.getLogger(__name__)
+
+
+def checkpoint_callback(root: str, every: int) -> ModelCheckpoint:
+    """``root/checkpoints/last.ckpt`` always, plus ``iter-NNNNNNN.ckpt`` every ``every`` iterations."""
+    return ModelCheckpoint(dirpath=os.path.join(root, "checkpoints"), filename="iter-{step:07d}",
+                           every_n_train_steps=max(1, every), save_top_k=-1, save_last=True,
+                           auto_insert_metric_name=False)
+
+
+def wandb_logger(root: str, project: str, name: str | None = None):
+    """Offline unless the user configured W&B (``WANDB_MODE=online`` or an API key); runs under ``root/wandb``."""
+    from lightning.pytorch.loggers import WandbLogger
+
+    mode = os.environ.get("WANDB_MODE", "online" if os.environ.get("WANDB_API_KEY") else "offline")
+    Path(root).mkdir(parents=True, exist_ok=True)
+    return WandbLogger(project=project, name=name, save_dir=root, offline=mode != "online", log_model=False)
+
+
+def panel_frames(real: torch.Tensor, fake: torch.Tensor) -> np.ndarray:
+    """Real clips (top row) over generated clips (bottom row) -> uint8 [T, 2H+1, n(W+1)-1, 3]."""
+    from vgtraj.training.generate import to_uint8
+
+    rows = []
+    for video in (real, fake):
+        clips = to_uint8(video)  # [n,T,H,W,3]
+        n, t, h, w, _ = clips.shape
+        gap = np.full((t, h, 1, 3), 128, np.uint8)
+        rows.append(np.concatenate([x for c in clips for x in (c, gap)][:-1], axis=2))
+    sep = np.full((rows[0].shape[0], 1, rows[0].shape[2], 3), 128, np.uint8)
+    return np.concatenate([rows[0], sep, rows[1]], axis=1)
+
+
+def save_gif(frames: np.ndarray, path: Path, fps: float, scale: int = 3) -> None:
+    from PIL import Image
+
+    images = [Image.fromarray(f).resize((f.shape[1] * scale, f.shape[0] * scale), Image.NEAREST) for f in frames]
+    tmp = path.with_suffix(".tmp.gif")
+    images[0].save(tmp, save_all=True, append_images=images[1:], duration=max(20, int(1000 / fps)), loop=0)
+    os.replace(tmp, path)
+
+
+class SamplePanel(L.Callback):
+    """Every ``every`` iterations: a GIF of real training clips above G_ema clips from fixed noise.
+
+    Written to ``<default_root_dir>/samples/iter-NNNNNNN.gif`` and logged to W&B as a video (a GIF file
+    needs no moviepy) plus a still strip of frames.
+    """
+
+    def __init__(self, every: int = 500, num: int = 4, frames: int | None = None, seed: int = 1234):
+        self.every, self.num, self.frames, self.seed = every, num, frames, seed
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        if self.every <= 0 or trainer.global_step % self.every or pl_module.last_real is None:
+            return
+        if not trainer.is_global_zero:
+            return
+        from vgtraj.training.generate import synthesize
+
+        real = pl_module.last_real[: self.num]
+        frames = self.frames or real.shape[2]
+        seeds = [self.seed + i for i in range(real.shape[0])]
+        fake = synthesize(pl_module.G_ema, seeds, frames, pl_module.device)  # uint8 [n,T,H,W,3]
+        fake = torch.from_numpy(fake).permute(0, 4, 1, 2, 3).float().div(127.5).sub(1)
+        panel = panel_frames(real[:, :, :frames].cpu(), fake[:, :, : real.shape[2]])
+        out = Path(trainer.default_root_dir) / "samples" / f"iter-{trainer.global_step:07d}.gif"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fps = float(pl_module.raster.get("fps", 10))
+        save_gif(panel, out, fps)
+        for logger in trainer.loggers:
+            if type(logger).__name__ == "WandbLogger":
+                import wandb
+
+                strip = np.concatenate(list(panel[:: max(1, len(panel) // 8)][:8]), axis=1)
+                logger.experiment.log({"samples/video": wandb.Video(str(out), format="gif"),
+                                       "samples/strip": wandb.Image(strip),
+                                       "trainer/global_step": trainer.global_step})
+
+
+class FVDCallback(L.Callback):
+    """FVD16 and FVD at the training clip length, every ``every`` iterations, from G_ema.
+
+    I3D comes from a TorchScript file (``i3d_torchscript.pt``) at ``i3d_path``; without it the callback
+    warns once and logs nothing (a Fréchet distance on other features would not be FVD). Real feature
+    statistics are cached per (dataset, length, count) under ``<default_root_dir>/fvd_cache``.
+    """
+
+    def __init__(self, i3d_path: str | None = None, every: int = 5000, num_clips: int = 256,
+                 lengths: list[int] | None = None, batch: int = 8, seed: int = 4321):
+        self.i3d_path, self.every, self.num_clips = i3d_path, every, num_clips
+        self.lengths, self.batch, self.seed = lengths, batch, seed
+        self._i3d = None
+        self._disabled = False
+
+    def _detector(self, device):
+        if self._i3d is None and not self._disabled:
+            from vgtraj.errors import VgtrajError
+            from vgtraj.metrics.fvd import load_i3d
+
+            if not self.i3d_path or not os.path.isfile(self.i3d_path):
+                log.warning("FVD disabled: no I3D TorchScript weights at %r (fvd.i3d_path); no FVD will be logged",
+                            self.i3d_path)
+                self._disabled = True
+                return None
+            try:
+                self._i3d = load_i3d(self.i3d_path, device=device)
+            except VgtrajError as exc:
+                log.warning("FVD disabled: %s", exc)
+                self._disabled = True
+        return self._i3d
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        if self.every <= 0 or trainer.global_step % self.every or not trainer.is_global_zero:
+            return
+        detector = self._detector(pl_module.device)
+        if detector is None:
+            return
+        lengths = self.lengths or sorted({16, int(pl_module.hparams.train_frames)})
+        metrics = {f"fvd/fvd{n}": self.fvd(trainer, pl_module, detector, n) for n in lengths}
+        log.info("iteration %d: %s", trainer.global_step, json.dumps(metrics))
+        for logger in trainer.loggers:
+            logger.log_metrics(metrics, step=trainer.global_step)
+
+    def fvd(self, trainer, pl_module, detector, length: int) -> float:
+        from vgtraj.metrics.fvd import frechet_distance
+        from vgtraj.training.generate import clip_seed, synthesize
+
+        real = self._real_stats(trainer, detector, length)
+        fake = self._stats(detector, (
+            synthesize(pl_module.G_ema, [clip_seed(self.seed, i + j) for j in range(min(self.batch, self.num_clips - i))],
+                       length, pl_module.device)
+            for i in range(0, self.num_clips, self.batch)))
+        return frechet_distance(real.mean, real.cov, fake.mean, fake.cov)
+
+    def _stats(self, detector, batches):
+        from vgtraj.metrics.fvd import FeatureStats, i3d_features
+
+        stats = FeatureStats()
+        for frames in batches:  # uint8 [B,T,H,W,3]
+            stats.append(i3d_features(detector, frames, batch=self.batch, layout="BTHWC"))
+        return stats
+
+    def _real_stats(self, trainer, detector, length: int):
+        from vgtraj.metrics.fvd import FeatureStats, dataset_fingerprint
+        from vgtraj.shards import iter_clips
+
+        shards = trainer.datamodule.shard_paths
+        fingerprint = dataset_fingerprint(shards, length=length, num_clips=self.num_clips, i3d=self.i3d_path)
+        cache = Path(trainer.default_root_dir) / "fvd_cache" / f"real-{fingerprint}.npz"
+        stats = FeatureStats.load_cached(cache, fingerprint)
+        if stats is not None:
+            return stats
+
+        def batches():  # the first num_clips long-enough clips, first `length` frames of each
+            chunk, taken = [], 0
+            for clip in iter_clips(shards):
+                if taken >= self.num_clips:
+                    break
+                if clip.num_frames < length:
+                    continue
+                chunk.append(clip.frames[:length])
+                taken += 1
+                if len(chunk) == self.batch:
+                    yield np.stack(chunk)
+                    chunk = []
+            if chunk:
+                yield np.stack(chunk)
+
+        stats = self._stats(detector, batches())
+        stats.save(cache, fingerprint)
+        return stats

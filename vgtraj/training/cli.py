@@ -1,0 +1,208 @@
+"""`vgtraj train`, `vgtraj generate`, `vgtraj bench generate`, `vgtraj bench train`."""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import time
+
+
+def register(commands, bench) -> None:
+    train = commands.add_parser(
+        "train", add_help=False, help="train the video GAN: --config conf/train/PRESET.yaml [--key value ...] "
+        "(LightningCLI; `vgtraj train --help` lists every option)")
+    train.set_defaults(func=_train, accepts_extra=True)
+
+    gen = commands.add_parser("generate", help="write G_ema clips of any length from a checkpoint as shards")
+    gen.add_argument("--ckpt", required=True, help="checkpoint written by `vgtraj train` (e.g. .../last.ckpt)")
+    gen.add_argument("--num", type=int, required=True, help="number of clips")
+    gen.add_argument("--seconds", type=float, required=True, help="length of each clip in seconds (fps from training data)")
+    gen.add_argument("--out", required=True, help="output folder (gets gen-NNNNNN.tar shards)")
+    gen.add_argument("--seed", type=int, default=0, help="base seed; clip i depends only on (seed, i)")
+    gen.add_argument("--batch", type=int, default=8, help="clips generated together")
+    gen.add_argument("--per-shard", type=int, default=64, help="clips per shard file")
+    gen.add_argument("--chunk-frames", type=int, default=256, help="frames synthesised per piece (bounds memory)")
+    _device_args(gen)
+    gen.set_defaults(func=_generate)
+
+    bgen = bench.add_parser("generate", help="ms per generated clip (JSON)")
+    src = bgen.add_mutually_exclusive_group(required=True)
+    src.add_argument("--ckpt", help="trained checkpoint")
+    src.add_argument("--config", help="training preset YAML (random weights of that architecture)")
+    bgen.add_argument("--seconds", type=float, default=15.0, help="clip length in seconds")
+    bgen.add_argument("--runs", type=int, default=5, help="timed runs (median reported) after one warm-up")
+    bgen.add_argument("--batch", type=int, default=1, help="clips per run")
+    bgen.add_argument("--chunk-frames", type=int, default=256, help="frames synthesised per piece")
+    _preset_args(bgen)
+    bgen.set_defaults(func=_bench_generate)
+
+    btrain = bench.add_parser("train", help="training throughput in clips/s on synthetic clips (JSON)")
+    btrain.add_argument("--config", required=True, help="training preset YAML")
+    btrain.add_argument("--steps", type=int, default=5, help="timed iterations")
+    btrain.add_argument("--warmup", type=int, default=2, help="untimed iterations first")
+    btrain.add_argument("--batch", type=int, default=None, help="override the preset's per-device batch")
+    _preset_args(btrain)
+    btrain.set_defaults(func=_bench_train)
+
+
+def _device_args(parser) -> None:
+    parser.add_argument("--device", default="auto", help="auto (cuda if available), cpu, cuda, cuda:1 ...")
+    parser.add_argument("--precision", default="32", choices=["32", "bf16"], help="bf16: autocast to bfloat16")
+
+
+def _preset_args(parser) -> None:
+    _device_args(parser)
+    parser.add_argument("--width-mult", type=float, default=None, help="override the preset's model.width_mult")
+    parser.add_argument("--height", type=int, default=96, help="frame rows when no data/checkpoint says")
+    parser.add_argument("--width", type=int, default=54, help="frame columns when no data/checkpoint says")
+    parser.add_argument("--fps", type=float, default=10.0, help="frame rate when no data/checkpoint says")
+    parser.add_argument("--json", action="store_true", help="(output is always JSON; accepted for symmetry)")
+
+
+# ------------------------------------------------------------------------------------------- train
+TRAIN_HELP = """Presets live in conf/train/ (cpu_smoke, demo, paper, paper_4gpu, paper_multinode).
+trainer.max_steps counts training iterations (VideoGAN keeps global_step = G steps).
+Outputs under trainer.default_root_dir: checkpoints/last.ckpt + iter-*.ckpt, samples/*.gif, wandb/ (offline
+unless WANDB_MODE=online or WANDB_API_KEY is set; upload later with `wandb sync DIR/wandb/offline-run-*`),
+config.yaml (the resolved config). Resume with --ckpt_path DIR/checkpoints/last.ckpt."""
+
+
+def run_train(argv: list[str]) -> int:
+    """LightningCLI over VideoGAN + ShardDataModule; raster size and clip length flow from the data."""
+    from lightning.pytorch.cli import LightningCLI
+
+    from vgtraj.training.callbacks import FVDCallback, SamplePanel, checkpoint_callback, wandb_logger
+    from vgtraj.training.datamodule import ShardDataModule
+    from vgtraj.training.module import VideoGAN
+
+    class TrainCLI(LightningCLI):
+        def add_arguments_to_parser(self, parser):
+            parser.link_arguments("data.raster", "model.raster", apply_on="instantiate")
+            parser.link_arguments("data.clip_frames", "model.train_frames")
+            parser.add_argument("--ckpt_path", type=str | None, default=None,
+                                help="resume: G, D, G_ema, optimisers, counters and data position")
+            parser.add_argument("--run.checkpoint_every", type=int, default=1000, help="iterations between kept checkpoints")
+            parser.add_argument("--run.wandb", type=bool, default=True, help="log to Weights & Biases (offline by default)")
+            parser.add_argument("--run.project", type=str, default="vgtraj", help="W&B project")
+            parser.add_argument("--run.name", type=str | None, default=None, help="W&B run name")
+            parser.add_lightning_class_args(SamplePanel, "samples")
+            parser.add_lightning_class_args(FVDCallback, "fvd")
+
+        def instantiate_trainer(self, **kwargs):
+            run = self.config_init["run"]
+            root = self.config_init["trainer"].get("default_root_dir") or "runs/train"
+            self.config_init["trainer"]["default_root_dir"] = root
+            self.trainer_defaults["callbacks"] = [checkpoint_callback(root, run["checkpoint_every"])]
+            if self.config_init["trainer"].get("logger") in (None, True):
+                kwargs["logger"] = wandb_logger(root, run["project"], run["name"]) if run["wandb"] else False
+            return super().instantiate_trainer(**kwargs)
+
+    cli = TrainCLI(VideoGAN, ShardDataModule, run=False, args=argv, seed_everything_default=0,
+                   save_config_kwargs={"overwrite": True}, trainer_defaults={"default_root_dir": "runs/train"},
+                   parser_kwargs={"prog": "vgtraj train", "description": TRAIN_HELP})
+    cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=cli.config["ckpt_path"])
+    return 0
+
+
+def _train(args) -> int:
+    return run_train(getattr(args, "extra", []))
+
+
+# ---------------------------------------------------------------------------------------- generate
+def _generate(args) -> int:
+    from vgtraj.training.generate import generate_shards
+
+    paths = generate_shards(args.ckpt, args.num, args.seconds, args.out, seed=args.seed, batch=args.batch,
+                            per_shard=args.per_shard, device=args.device, chunk_frames=args.chunk_frames,
+                            precision=args.precision)
+    print(f"wrote {args.num} clips of {args.seconds:g} s to {len(paths)} shard(s) in {args.out}")
+    return 0
+
+
+def model_from_preset(path: str, args):
+    """A VideoGAN of the preset's architecture (random weights) at the raster size given on the command line."""
+    import yaml
+
+    from vgtraj.errors import InputError
+    from vgtraj.training.module import VideoGAN
+
+    try:
+        with open(path) as f:
+            cfg = yaml.safe_load(f) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise InputError(path, f"cannot read preset: {exc}") from None
+    model = dict(cfg.get("model") or {})
+    model["train_frames"] = int((cfg.get("data") or {}).get("clip_frames", model.get("train_frames", 128)))
+    model["raster"] = {"height": args.height, "width": args.width, "fps": args.fps}
+    if args.width_mult is not None:
+        model["width_mult"] = args.width_mult
+    try:
+        return VideoGAN(**model), cfg
+    except TypeError as exc:
+        raise InputError(path, f"model section does not fit VideoGAN: {exc}") from None
+
+
+def _bench_generate(args) -> int:
+    from vgtraj.training.generate import bench_generate, generator_from_checkpoint, pick_device
+
+    device = pick_device(args.device)
+    if args.ckpt:
+        G, hparams, _ = generator_from_checkpoint(args.ckpt, device)
+        fps = float((hparams.get("raster") or {}).get("fps", args.fps))
+    else:
+        model, _ = model_from_preset(args.config, args)
+        G, fps = model.G_ema.to(device), args.fps
+    result = bench_generate(G, fps, args.seconds, args.runs, args.batch, device, args.precision, args.chunk_frames)
+    result["source"] = args.ckpt or args.config
+    print(json.dumps(result, sort_keys=True))
+    return 0
+
+
+def _bench_train(args) -> int:
+    import lightning as L
+    import torch
+    from torch.utils.data import DataLoader, IterableDataset
+
+    from vgtraj.errors import VgtrajError
+    from vgtraj.training.generate import pick_device
+
+    model, cfg = model_from_preset(args.config, args)
+    batch = args.batch or int((cfg.get("data") or {}).get("batch_size", 2))
+    shape = (3, model.hparams.train_frames, args.height, args.width)
+
+    class RandomClips(IterableDataset):  # throughput only: content does not change the cost
+        def __iter__(self):
+            g = torch.Generator().manual_seed(0)
+            while True:
+                yield {"video": torch.rand(shape, generator=g) * 2 - 1}
+
+    class Timer(L.Callback):
+        def __init__(self):
+            self.stamps = []
+
+        def on_train_batch_end(self, trainer, *_):
+            if torch.cuda.is_available():
+                torch.cuda.synchronize()
+            self.stamps.append(time.perf_counter())
+
+    device = pick_device(args.device)
+    timer = Timer()
+    precision = "bf16-mixed" if args.precision == "bf16" else "32-true"
+    trainer = L.Trainer(accelerator="gpu" if device.type == "cuda" else "cpu", devices=1, precision=precision,
+                        max_steps=args.warmup + args.steps, logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False, callbacks=[timer],
+                        default_root_dir=os.environ.get("TMPDIR", "/tmp"))
+    trainer.fit(model, train_dataloaders=DataLoader(RandomClips(), batch_size=batch))
+    per_step = [b - a for a, b in zip(timer.stamps[args.warmup:], timer.stamps[args.warmup + 1:])]
+    if not per_step:
+        raise VgtrajError("bench train needs --steps >= 2 timed iterations")
+    median = statistics.median(per_step)
+    timed = len(per_step)
+    result = {"clips_per_s": round(batch / median, 4), "s_per_iteration": round(median, 4),
+              "batch": batch, "frames": shape[1], "height": args.height, "width": args.width,
+              "device": str(device), "precision": precision, "iterations_timed": timed,
+              "params_G": sum(p.numel() for p in model.G.parameters()),
+              "params_D": sum(p.numel() for p in model.D.parameters()), "source": args.config}
+    print(json.dumps(result, sort_keys=True))
+    return 0

@@ -1,0 +1,159 @@
+"""Generated clips from a checkpoint's G_ema, written as shards in the clip format.
+
+Clip ``i`` of a run with ``--seed K`` draws its noise from its own generator seeded by (K, i), so
+a clip does not depend on the batch size or on which other clips were generated with it. Frames come
+out of ``Generator.synthesize_chunks`` piece by piece, so a 200-s clip costs bounded GPU memory.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from vgtraj.errors import InputError, VgtrajError
+from vgtraj.shards import Clip, write_shard
+from vgtraj.training.datamodule import RASTER_KEYS
+from vgtraj.training.module import DEFAULT_RASTER, build_generator
+
+
+def pick_device(device: str = "auto") -> torch.device:
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict:
+    """A Lightning checkpoint written by ``vgtraj train`` (tensors and plain containers only)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "no such checkpoint (train one with `vgtraj train`, it writes checkpoints/last.ckpt)")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for truncated / foreign files
+        raise InputError(path, f"not a readable checkpoint: {str(exc).splitlines()[0]}") from None
+    if "hyper_parameters" not in ckpt or not any(k.startswith("G_ema.") for k in ckpt.get("state_dict", {})):
+        raise InputError(path, "checkpoint holds no vgtraj VideoGAN (no G_ema weights / hyper-parameters)")
+    return ckpt
+
+
+def generator_from_checkpoint(path, device: torch.device) -> tuple[torch.nn.Module, dict, dict]:
+    """(G_ema in eval mode on ``device``, the model hyper-parameters, checkpoint info)."""
+    ckpt = load_checkpoint(path)
+    hparams = dict(ckpt["hyper_parameters"])
+    G = build_generator(hparams)
+    state = {k[len("G_ema."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("G_ema.")}
+    try:
+        G.load_state_dict(state)
+    except RuntimeError as exc:
+        raise InputError(path, f"G_ema weights do not fit the generator its hyper-parameters describe: {exc}") from None
+    info = {"iteration": int(ckpt.get("global_step", 0)), "epoch": int(ckpt.get("epoch", 0))}
+    return G.eval().requires_grad_(False).to(device), hparams, info
+
+
+def clip_seed(seed: int, index: int) -> int:
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def to_uint8(video: torch.Tensor) -> np.ndarray:
+    """[B,3,T,H,W] in [-1,1] -> uint8 [B,T,H,W,3] (round, clip)."""
+    video = ((video.float() + 1.0) * 127.5).round_().clamp_(0, 255).to(torch.uint8)
+    return video.permute(0, 2, 3, 4, 1).cpu().numpy()
+
+
+@torch.no_grad()
+def synthesize(G, seeds: list[int], num_frames: int, device: torch.device, chunk_frames: int = 256,
+               precision: str = "32") -> np.ndarray:
+    """uint8 RGB clips [len(seeds), T, H, W, 3], one noise generator per seed, in bounded memory."""
+    z = torch.cat([G.make_noise(1, num_frames, generator=torch.Generator(device=device).manual_seed(s), device=device)
+                   for s in seeds])
+    out = None
+    t = 0
+    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision.startswith("bf16")):
+        for piece in G.synthesize_chunks(z, chunk_frames):
+            frames = to_uint8(piece)
+            if out is None:
+                out = np.empty((len(seeds), num_frames, *frames.shape[2:]), np.uint8)
+            out[:, t:t + frames.shape[1]] = frames
+            t += frames.shape[1]
+    if out is None or t != num_frames:
+        raise VgtrajError(f"generator produced {t} frames, {num_frames} were asked for")
+    return out
+
+
+def clip_meta(hparams: dict, key: str, num_frames: int, seed: int, base_seed: int, index: int, ckpt: str,
+              info: dict) -> dict:
+    """The clip contract's meta for a generated clip: raster parameters of the training data + provenance."""
+    raster = {**DEFAULT_RASTER, **(hparams.get("raster") or {})}
+    meta = {k: raster[k] for k in RASTER_KEYS if k in raster and k != "source"}
+    meta.update(clip_id=key, source="generated", scenario_id=key, num_frames=num_frames, window_start=0,
+                whole_scene=False, turning=None, seed=seed, agent_colors={}, trained_on=raster.get("source"),
+                generator={"ckpt": str(Path(ckpt).resolve()), "seed": seed, "base_seed": base_seed,
+                           "index": index, "iteration": info.get("iteration")})
+    return meta
+
+
+def generate_shards(ckpt: str, num: int, seconds: float, out: str, seed: int = 0, batch: int = 8,
+                    per_shard: int = 64, device: str = "auto", chunk_frames: int = 256, precision: str = "32",
+                    progress: bool = True) -> list[str]:
+    """Write ``num`` clips of ``seconds`` each to ``out/gen-NNNNNN.tar``; returns the shard paths."""
+    from tqdm import tqdm
+
+    if num <= 0 or seconds <= 0 or batch <= 0 or per_shard <= 0:
+        raise VgtrajError("--num, --seconds, --batch and --per-shard must be positive")
+    dev = pick_device(device)
+    G, hparams, info = generator_from_checkpoint(ckpt, dev)
+    fps = float((hparams.get("raster") or {}).get("fps", DEFAULT_RASTER["fps"]))
+    num_frames = max(1, round(seconds * fps))
+    out_dir = Path(out)
+    stale = sorted(out_dir.glob("gen-*.tar")) if out_dir.exists() else []
+    if stale:
+        raise VgtrajError(f"{out_dir} already holds {len(stale)} generated shard(s); choose an empty --out folder")
+    paths = []
+    bar = tqdm(total=num, desc="generate", unit="clip", disable=not progress)
+
+    def clips_of_shard(first: int, last: int):
+        for start in range(first, last, batch):
+            indices = list(range(start, min(start + batch, last)))
+            seeds = [clip_seed(seed, i) for i in indices]
+            frames = synthesize(G, seeds, num_frames, dev, chunk_frames, precision)
+            for i, s, f in zip(indices, seeds, frames):
+                key = f"gen{seed:04d}_{i:06d}"
+                yield Clip(key=key, frames=f, meta=clip_meta(hparams, key, num_frames, s, seed, i, ckpt, info))
+                bar.update(1)
+
+    for shard_index, first in enumerate(range(0, num, per_shard)):
+        path = out_dir / f"gen-{shard_index:06d}.tar"
+        write_shard(path, clips_of_shard(first, min(first + per_shard, num)))
+        paths.append(str(path))
+    bar.close()
+    return paths
+
+
+def bench_generate(G, fps: float, seconds: float, runs: int, batch: int, device: torch.device,
+                   precision: str = "32", chunk_frames: int = 256) -> dict:
+    """Median wall time of generating ``batch`` clips of ``seconds`` (after one warm-up run)."""
+    num_frames = max(1, round(seconds * fps))
+    times = []
+    for run in range(runs + 1):
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        start = time.perf_counter()
+        synthesize(G, [run * batch + i for i in range(batch)], num_frames, device, chunk_frames, precision)
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        if run:  # run 0 warms up kernels / allocator
+            times.append((time.perf_counter() - start) * 1000.0 / batch)
+    return {"ms_per_clip": round(statistics.median(times), 3), "ms_per_clip_runs": [round(t, 3) for t in times],
+            "frames": num_frames, "seconds": seconds, "fps": fps, "batch": batch, "device": str(device),
+            "device_name": torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu",
+            "precision": precision, "params": sum(p.numel() for p in G.parameters())}
+
+
+def dump(result: dict) -> str:
+    return json.dumps(result, sort_keys=True)

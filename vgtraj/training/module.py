@@ -1,0 +1,168 @@
+"""The LongVideoGAN training recipe as a LightningModule (manual optimisation, G and D alternate).
+
+One training iteration = one real batch = a G step, a G_ema update, a D step and, every
+``r1_interval`` iterations, a lazy R1 step on the same real batch (as in StyleGAN2-ADA's phases).
+D is stepped through its raw optimiser so Lightning's ``global_step`` counts G steps only: it equals
+the iteration count, and ``trainer.max_steps``, checkpoint intervals and logging steps all mean
+iterations. (That bypasses Lightning's precision hook for D, hence ``16-mixed`` is refused:
+bf16-mixed needs no grad scaler.)
+
+All randomness of a step (noise, window crop, augmentation) comes from a generator seeded by
+(seed, rank, iteration), so a resumed run repeats the uninterrupted one exactly and ranks differ.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import lightning as L
+import torch
+import torch.nn.functional as F
+
+from vgtraj.errors import VgtrajError
+from vgtraj.training.ema import ema_beta, update_ema
+
+DEFAULT_RASTER = {"height": 96, "width": 54, "fps": 10.0}
+
+
+def build_generator(hparams) -> torch.nn.Module:
+    """The generator a checkpoint's hyper-parameters describe (shared by training and generation)."""
+    from vgtraj.models import Generator
+
+    raster = {**DEFAULT_RASTER, **(hparams.get("raster") or {})}
+    return Generator(height=int(raster["height"]), width=int(raster["width"]), width_mult=hparams["width_mult"],
+                     noise_channels=hparams["noise_channels"], **(hparams.get("generator") or {}))
+
+
+def step_seed(seed: int, rank: int, iteration: int) -> int:
+    return ((seed * 1_000_003 + rank) * 1_000_003 + iteration) % (2**63 - 1)
+
+
+class VideoGAN(L.LightningModule):
+    """Video GAN training.
+
+    Args:
+        raster: raster parameters of the data (height, width, fps, ppm, palette); linked from the data
+            module, stored in the checkpoint so generation needs only the checkpoint.
+        train_frames: frames D sees (linked from ``data.clip_frames``).
+        gen_frames: frames G synthesises per training clip; a random ``train_frames`` window is cropped.
+        width_mult: channel multiplier of G and D (1.0 = the paper's network).
+        noise_channels: i.i.d. noise channels fed to G's temporal filters.
+        generator, discriminator: extra keyword arguments for ``vgtraj.models.Generator`` / ``Discriminator``.
+        augment: fields of ``vgtraj.models.AugmentConfig`` (applied to every D input).
+        lr_g, lr_d: Adam learning rates; D's lr and betas are corrected for the lazy R1 schedule.
+        beta1, beta2: Adam betas.
+        r1_gamma, r1_interval: R1 weight and laziness (0 disables R1).
+        ema_half_life_kimg, ema_rampup_kimg: G_ema half-life in thousands of clips, linear ramp-up.
+        seed: randomness of noise, crops and augmentation.
+    """
+
+    def __init__(self, raster: dict | None = None, train_frames: int = 128, gen_frames: int = 160,
+                 width_mult: float = 1.0, noise_channels: int = 8, generator: dict | None = None,
+                 discriminator: dict | None = None, augment: dict | None = None, lr_g: float = 0.003,
+                 lr_d: float = 0.002, beta1: float = 0.0, beta2: float = 0.99, r1_gamma: float = 1.0,
+                 r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
+                 seed: int = 0):
+        super().__init__()
+        from vgtraj.models import AugmentConfig, Discriminator
+
+        if gen_frames < train_frames:
+            raise VgtrajError(f"model.gen_frames ({gen_frames}) must be >= train_frames ({train_frames})")
+        self.save_hyperparameters()
+        self.automatic_optimization = False
+        self.raster = {**DEFAULT_RASTER, **(raster or {})}
+        height, width = int(self.raster["height"]), int(self.raster["width"])
+        self.G = build_generator(self.hparams)
+        self.D = Discriminator(height=height, width=width, num_frames=train_frames, width_mult=width_mult,
+                               **(discriminator or {}))
+        self.G_ema = copy.deepcopy(self.G).eval().requires_grad_(False)
+        self.augment_cfg = AugmentConfig(**(augment or {}))
+        self.register_buffer("nimg", torch.zeros((), dtype=torch.int64))  # clips seen, all ranks
+        self.skipped_clips = 0  # short/unreadable clips skipped by this rank's data stream
+        self.last_real: torch.Tensor | None = None  # for the sample panel
+
+    # ---------------------------------------------------------------- helpers
+    def configure_optimizers(self):
+        h = self.hparams
+        c = h.r1_interval / (h.r1_interval + 1) if h.r1_gamma > 0 and h.r1_interval > 0 else 1.0
+        opt_g = torch.optim.Adam(self.G.parameters(), lr=h.lr_g, betas=(h.beta1, h.beta2))
+        opt_d = torch.optim.Adam(self.D.parameters(), lr=h.lr_d * c, betas=(h.beta1**c, h.beta2**c))
+        return [opt_g, opt_d]
+
+    def setup(self, stage: str) -> None:
+        precision = str(self.trainer.precision) if self._trainer is not None else "32"
+        if "16" in precision and "bf16" not in precision:
+            raise VgtrajError(f"precision {precision} needs a grad scaler for R1; use bf16-mixed or 32-true")
+
+    def _augment(self, video: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
+        from vgtraj.models import augment_video
+
+        return augment_video(video, self.augment_cfg, generator=gen)
+
+    def _fake(self, batch: int, gen: torch.Generator) -> torch.Tensor:
+        """G's clips [B,3,train_frames,H,W]: ``gen_frames`` synthesised, a random window per clip kept."""
+        h = self.hparams
+        z = self.G.make_noise(batch, h.gen_frames, generator=gen, device=self.device)
+        video = self.G(z)
+        if h.gen_frames == h.train_frames:
+            return video
+        starts = torch.randint(0, h.gen_frames - h.train_frames + 1, (batch,), generator=gen, device=gen.device)
+        return torch.stack([v[:, s:s + h.train_frames] for v, s in zip(video, starts.tolist())])
+
+    def _step_d(self, opt) -> None:
+        opt.optimizer.step()  # raw step: keeps global_step == iterations (see module docstring)
+
+    # ---------------------------------------------------------------- training
+    def training_step(self, batch: dict, batch_idx: int):
+        h = self.hparams
+        real = batch["video"]
+        b = real.shape[0]
+        iteration = self.trainer.global_step
+        gen = torch.Generator(device=self.device)
+        gen.manual_seed(step_seed(h.seed, self.global_rank, iteration))
+        opt_g, opt_d = self.optimizers()
+
+        with self.toggled_optimizer(opt_g):
+            logits_gen = self.D(self._augment(self._fake(b, gen), gen)).float()
+            loss_g = F.softplus(-logits_gen).mean()
+            opt_g.zero_grad(set_to_none=True)
+            self.manual_backward(loss_g)
+            opt_g.step()
+        clips = b * self.trainer.world_size
+        self.nimg += clips
+        update_ema(self.G_ema, self.G, ema_beta(clips, int(self.nimg), h.ema_half_life_kimg, h.ema_rampup_kimg))
+
+        with self.toggled_optimizer(opt_d):
+            with torch.no_grad():
+                fake = self._fake(b, gen)
+            logits_fake = self.D(self._augment(fake, gen)).float()
+            logits_real = self.D(self._augment(real, gen)).float()
+            loss_d = F.softplus(logits_fake).mean() + F.softplus(-logits_real).mean()
+            opt_d.zero_grad(set_to_none=True)
+            self.manual_backward(loss_d)
+            self._step_d(opt_d)
+            r1 = self._r1_step(real, gen, opt_d) if h.r1_gamma > 0 and iteration % h.r1_interval == 0 else None
+
+        self.skipped_clips += int(batch["skipped"].sum()) if "skipped" in batch else 0
+        self.last_real = real.detach()
+        metrics = {"loss/G": loss_g.detach(), "loss/D": loss_d.detach(),
+                   "scores/real": logits_real.detach().mean(), "scores/fake": logits_fake.detach().mean(),
+                   "progress/kimg": self.nimg.float() / 1000.0, "progress/iteration": float(iteration + 1)}
+        if r1 is not None:
+            metrics["loss/R1"] = r1
+        self.log_dict(metrics, prog_bar=False, on_step=True, on_epoch=False)
+        self.log("data/skipped_clips", float(self.skipped_clips), on_step=True, on_epoch=False,
+                 reduce_fx="sum", sync_dist=True)
+
+    def _r1_step(self, real: torch.Tensor, gen: torch.Generator, opt_d) -> torch.Tensor:
+        """Lazy R1 through the augmentation, weighted by the interval; every D parameter takes part."""
+        h = self.hparams
+        real = real.detach().requires_grad_(True)
+        logits = self.D(self._augment(real, gen)).float()
+        (grad,) = torch.autograd.grad(logits.sum(), real, create_graph=True)
+        penalty = grad.float().square().sum(dim=tuple(range(1, grad.ndim))).mean()
+        loss = penalty * (h.r1_gamma / 2) * h.r1_interval + 0.0 * logits.sum()  # 0*: DDP sees all of D
+        opt_d.zero_grad(set_to_none=True)
+        self.manual_backward(loss)
+        self._step_d(opt_d)
+        return penalty.detach()
