@@ -8,7 +8,9 @@ import pytest
 
 from vgtraj.cli import main
 from vgtraj.extract.synth import Light, moving_box, render
-from vgtraj.metrics.scene_stats import FEATURES
+from vgtraj.metrics.divergence import load_config
+from vgtraj.metrics.evaluate import load_side, score
+from vgtraj.metrics.scene_stats import FEATURES, StatsParams
 from vgtraj.shards import Clip, write_shard
 
 COLORS = [(60, 90, 220), (200, 60, 200), (40, 160, 160)]
@@ -64,14 +66,16 @@ def test_eval_writes_metrics_plots_report_and_an_offline_wandb_run(shards, tmp_p
     assert metrics["wandb"]["mode"] == "offline" and list((out / "wandb").glob("offline-run-*"))
 
 
-def test_noise_clips_score_far_above_the_real_floor(shards, tmp_path, capsys, monkeypatch):
-    monkeypatch.setenv("WANDB_MODE", "disabled")
-    rc, metrics = run_eval(capsys, "--real", shards / "real.tar", "--generated", shards / "noise.tar",
-                           "--out", tmp_path / "noise")
-    assert rc == 0
+def test_noise_clips_score_far_above_the_real_floor(shards):
+    """The sanity ceiling: real vs noise must be far worse than real vs real (API level, no plots)."""
+    params = StatsParams.from_config(load_config())
+    real = load_side(shards / "real.tar", "real", params, progress=False)
+    noise = load_side(shards / "noise.tar", "generated", params, progress=False)
+    metrics, _ = score(real, noise, load_config())
     f = metrics["features"]["unknown_per_frame"]
     assert f["jsd"] > 0.5 and f["above_floor"] is True
     assert metrics["mean_jsd"] > 3 * metrics["mean_jsd_floor"]
+    assert metrics["counts"]["generated_clips"] == 4
 
 
 def test_missing_and_corrupt_inputs_are_one_line_errors(shards, tmp_path, capsys, monkeypatch):

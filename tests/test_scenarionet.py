@@ -152,3 +152,10 @@ def test_scenario_to_dict_round_trip():
     for name in ("x", "y", "heading", "length", "width", "valid", "agent_types", "lights_pos", "lights_raw"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     assert (a.id, a.dt, a.ego, a.lane_types) == (b.id, b.dt, b.ego, b.lane_types)
+
+
+def test_format_is_detected_by_content_not_name(tmp_path):
+    misnamed = tmp_path / "scene.tfrecord"
+    misnamed.write_bytes(pickle.dumps(scene_dict(), protocol=5))
+    (s,) = iter_scenarios(str(misnamed))
+    assert s.source == "scenarionet:testset" and s.meta["file"] == str(misnamed)

@@ -56,3 +56,33 @@ def test_box_shards_round_trip(tmp_path):
     # the box moves: consecutive frames differ, the ego pixel stays black
     assert (clips[0].frames[0] != clips[0].frames[5]).any()
     assert (clips[0].frames[:, 12, 8] == 0).all()
+
+
+# A tiny VideoGAN (24x16 frames, 8-frame windows) that trains a few iterations in seconds on CPU.
+TINY_GENERATOR = '{"filters_per_channel": 8, "w_dim": 32, "min_period": [4, 6], "max_period": [12, 16]}'
+
+
+def tiny_train_args(shards: Path, root: Path, max_steps: int, every: int = 2, extra: list[str] = ()) -> list[str]:
+    return ["--data.shards", str(shards), "--data.clip_frames", "8", "--data.batch_size", "2",
+            "--data.num_workers", "0", "--data.shuffle_buffer", "4", "--model.gen_frames", "10",
+            "--model.width_mult", "0.03125", "--model.generator", TINY_GENERATOR, "--model.r1_interval", "2",
+            "--model.ema_half_life_kimg", "0.01", "--model.ema_rampup_kimg", "0.005",
+            "--trainer.max_steps", str(max_steps), "--trainer.default_root_dir", str(root),
+            "--trainer.accelerator", "cpu", "--trainer.devices", "1", "--trainer.enable_progress_bar", "false",
+            "--trainer.enable_model_summary", "false", "--trainer.log_every_n_steps", "1",
+            "--run.checkpoint_every", str(every), "--run.wandb", "false", "--samples.every", str(every), *extra]
+
+
+_RUNS: dict[str, Path] = {}
+
+
+def trained_run(tmp_root: Path) -> Path:
+    """Train the tiny model for 4 iterations once per test session (checkpoints at 2 and 4)."""
+    if "run" not in _RUNS:
+        from vgtraj.training.cli import run_train
+
+        shards = make_box_shards(tmp_root / "shards", shards=2, per_shard=4, short_every=4)
+        root = tmp_root / "run"
+        run_train(tiny_train_args(shards, root, max_steps=4))
+        _RUNS["run"] = root
+    return _RUNS["run"]

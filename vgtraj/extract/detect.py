@@ -133,12 +133,14 @@ def _classify(rgb: np.ndarray, sig_hsv: np.ndarray, config: DetectConfig) -> np.
     (slow) colour conversion runs on the few coloured ones.
     """
     flat = rgb.reshape(-1, 3)
-    r, g, b = flat[:, 0], flat[:, 1], flat[:, 2]
-    mx = np.maximum(np.maximum(r, g), b)
-    chroma = mx - np.minimum(np.minimum(r, g), b)
-    cls = np.where(mx <= config.dark_max_val, C_DARK, C_NONE).astype(np.uint8)
-    idx = np.flatnonzero((chroma.astype(np.uint16) * 255 >= config.agent_min_sat * mx.astype(np.uint16))
-                         & (mx > config.dark_max_val))
+    r, g, b = cv2.split(np.ascontiguousarray(rgb.reshape(-1, 1, 3)))
+    mx = cv2.max(cv2.max(r, g), b).ravel()
+    chroma = cv2.subtract(mx, cv2.min(cv2.min(r, g), b).ravel()).ravel()
+    dark = mx <= config.dark_max_val
+    cls = dark.view(np.uint8) * np.uint8(C_DARK)
+    # saturation (max-min)/max >= agent_min_sat/255, in integers, for non-dark pixels
+    thr = cv2.multiply(mx, config.agent_min_sat / 255.0, dtype=cv2.CV_8U).ravel()
+    idx = np.flatnonzero((chroma >= thr) & ~dark & (chroma > 0))
     if idx.size:
         hsv = cv2.cvtColor(flat[idx][:, None, :], cv2.COLOR_RGB2HSV)[:, 0].astype(np.int16)
         out = np.full(idx.size, C_AGENT, np.uint8)
@@ -165,25 +167,24 @@ def _open(mask: np.ndarray, px: int) -> np.ndarray:
     return m
 
 
-def _fill_lights(rgb: np.ndarray, cls: np.ndarray, sig_hsv, config) -> tuple[np.ndarray, np.ndarray]:
-    """Replace light pixels (+1-px rim) by the nearest non-light pixel's colour, crop by crop.
+def _fill_lights(rgb: np.ndarray, cls: np.ndarray, boxes, sig_hsv, config) -> tuple[np.ndarray, np.ndarray]:
+    """Replace light pixels (+1-px rim) by the nearest non-light pixel's colour, one light box at a time.
 
-    Returns the filled image and its re-classified pixel classes (no light class left).
+    ``boxes`` are the light blobs' (r0, r1, c0, c1) arrays. Returns the filled image and its
+    re-classified pixel classes (no light class left: specks outside any blob become background).
     """
-    light = (cls >= C_RED) & (cls <= C_GREEN)
-    cover = cv2.dilate(light.astype(np.uint8), np.ones((3, 3), np.uint8))
-    n, _, stats, _ = cv2.connectedComponentsWithStats(cover, connectivity=8)
-    cover = cover.astype(bool)
     out, out_cls = rgb.copy(), cls.copy()
-    for x0, y0, w, h, _ in stats[1:]:
-        r0, r1 = max(y0 - 2, 0), min(y0 + h + 2, rgb.shape[0])
-        c0, c1 = max(x0 - 2, 0), min(x0 + w + 2, rgb.shape[1])
-        sub = cover[r0:r1, c0:c1]
-        if sub.all():
+    kernel = np.ones((3, 3), np.uint8)
+    for r0, r1, c0, c1 in zip(*boxes):
+        r0, r1 = max(r0 - 3, 0), min(r1 + 3, rgb.shape[0])
+        c0, c1 = max(c0 - 3, 0), min(c1 + 3, rgb.shape[1])
+        crop_cls = out_cls[r0:r1, c0:c1]
+        sub = cv2.dilate(((crop_cls >= C_RED) & (crop_cls <= C_GREEN)).astype(np.uint8), kernel).astype(bool)
+        if sub.all() or not sub.any():
             continue
         _, (ri, ci) = ndimage.distance_transform_edt(sub, return_indices=True)
         crop = out[r0:r1, c0:c1]
-        crop[sub] = rgb[r0:r1, c0:c1][ri[sub], ci[sub]]
+        crop[sub] = crop[ri[sub], ci[sub]]
         out_cls[r0:r1, c0:c1] = _classify(crop, sig_hsv, config)
     out_cls[(out_cls >= C_RED) & (out_cls <= C_GREEN)] = C_NONE
     return out, out_cls
@@ -289,19 +290,23 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
     tall = tall.reshape(t * hp, w, 3)
     sig_hsv = _palette_hsv(pal)
     cls = _classify(tall, sig_hsv, config)
-    light = (cls >= C_RED) & (cls <= C_GREEN)
-    filled, fcls = _fill_lights(tall, cls, sig_hsv, config) if light.any() else (tall, cls)
 
-    # One label image per pass; light labels per state so touching discs of different states stay apart.
+    # Lights first (one opened mask of all signal colours; a blob's state is its majority colour),
+    # then the agent pass on the image with the lights filled in.
     passes = []
-    for state in (1, 2, 3):
-        m = cls == state
-        if m.any():
-            n, lab = cv2.connectedComponents(_open(m, config.open_px), connectivity=8)
-            passes.append(("light", state, lab, n, tall))
+    light = (cls >= C_RED) & (cls <= C_GREEN)
+    filled, fcls = tall, cls
+    if light.any():
+        n, lab = cv2.connectedComponents(_open(light, config.open_px), connectivity=8)
+        st = _blob_stats(lab, hp, geo, tall)
+        votes = np.bincount(lab.ravel() * 4 + cls.ravel() * light.ravel(), minlength=4 * n).reshape(n, 4)
+        st["state"] = votes[st["label"], 1:].argmax(1) + 1
+        passes.append(("light", st))
+        filled, fcls = _fill_lights(tall, cls, st["bbox"], sig_hsv, config)
     for kind, c in (("ego", C_DARK), ("agent", C_AGENT)):
         n, lab = cv2.connectedComponents(_open(fcls == c, config.open_px), connectivity=8)
-        passes.append((kind, 0, lab, n, filled))
+        if n > 1:
+            passes.append((kind, (lab, n)))
 
     agent_colors = None
     if meta.get("agent_colors"):
@@ -311,12 +316,12 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
     out = {k: [] for k in ("frame", "category", "x", "y", "heading", "length", "width", "area", "color",
                            "rectangularity", "circularity", "touches_border", "light_state")}
     noise = 0
-    for kind, state, lab, n, rgb in passes:
-        if n <= 1:
-            continue
-        st = _blob_stats(lab, hp, geo, rgb)
-        if kind == "agent" and _split_by_color(lab, n, st, rgb, agent_colors, config):
-            st = _blob_stats(lab, hp, geo, rgb)
+    for kind, st in passes:
+        if kind != "light":
+            lab, n = st
+            st = _blob_stats(lab, hp, geo, filled)
+            if kind == "agent" and _split_by_color(lab, n, st, filled, agent_colors, config):
+                st = _blob_stats(lab, hp, geo, filled)
         keep = st["cnt"] >= config.min_blob_px
         noise += int(np.count_nonzero(~keep))
         if not keep.any():
@@ -358,7 +363,7 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
         out["rectangularity"].append(np.minimum(rect, 1.0))
         out["circularity"].append(np.minimum(circ, 1.0))
         out["touches_border"].append(border)
-        out["light_state"].append(np.where(cat == LIGHT, state, 0))
+        out["light_state"].append(np.where(cat == LIGHT, st["state"], 0) if kind == "light" else np.zeros(cat.size))
     dtypes = dict(frame=np.int32, category=np.int8, color=np.uint8, touches_border=bool, light_state=np.int8)
     cols_out = {}
     for k, parts in out.items():

@@ -73,10 +73,15 @@ def _apply(values: np.ndarray, window: int, order: int, deriv: int) -> np.ndarra
     return out
 
 
-def relative_dynamics(frame, track_id, x, y, dt: float, config: DynamicsConfig | None = None) -> dict:
+def relative_dynamics(frame, track_id, x, y, dt: float, config: DynamicsConfig | None = None,
+                      reliable=None) -> dict:
     """Per row: rel_vx, rel_vy, rel_ax, rel_ay, rel_speed, rel_accel (d|v|/dt, signed).
 
     Rows are grouped by ``track_id``; each track's frames may have gaps (filled by interpolation).
+    ``reliable`` (bool per row, optional) marks rows whose centre is trustworthy: a box cut by the frame
+    border has its visible part's centre, which slides as the box enters or leaves. Where a track has
+    at least 3 reliable rows, its dynamics are fitted on those alone (the rest count as gaps) and
+    rows outside their span keep the estimate from all rows.
     """
     cfg = config or DynamicsConfig()
     frame = np.asarray(frame, np.int64)
@@ -85,28 +90,37 @@ def relative_dynamics(frame, track_id, x, y, dt: float, config: DynamicsConfig |
     order = np.lexsort((frame, track_id))
     tid = np.asarray(track_id)[order]
     cuts = np.flatnonzero(np.diff(tid)) + 1
-    fps = 1.0 / dt
     x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    good = np.ones(n, bool) if reliable is None else np.asarray(reliable, bool)
     for rows in np.split(order, cuts):
-        f = frame[rows]
-        if len(rows) > 1 and (np.diff(f) == 0).any():  # duplicate frames: keep the first
-            keep = np.concatenate([[True], np.diff(f) > 0])
-            rows, f = rows[keep], f[keep]
-        span = f[-1] - f[0] + 1
-        win_v = _odd_window(cfg.velocity_window_s, fps, span)
-        win_a = _odd_window(cfg.accel_window_s, fps, span)
-        idx = f - f[0]
-        for coord, vk, ak in ((x, "rel_vx", "rel_ax"), (y, "rel_vy", "rel_ay")):
-            series = coord[rows] if span == len(rows) else np.interp(np.arange(f[0], f[-1] + 1), f, coord[rows])
-            vel, acc = _derivatives(series, dt, win_v, win_a, cfg.polyorder)
-            out[vk][rows] = vel[idx]
-            out[ak][rows] = acc[idx]
+        if len(rows) > 1 and (np.diff(frame[rows]) == 0).any():  # duplicate frames: keep the first
+            rows = rows[np.concatenate([[True], np.diff(frame[rows]) > 0])]
+        _fit(rows, rows, frame, x, y, dt, cfg, out)
+        sure = rows[good[rows]]
+        if len(sure) >= 3 and len(sure) < len(rows):
+            span = rows[(frame[rows] >= frame[sure[0]]) & (frame[rows] <= frame[sure[-1]])]
+            _fit(sure, span, frame, x, y, dt, cfg, out)
     speed = np.hypot(out["rel_vx"], out["rel_vy"])
     with np.errstate(invalid="ignore", divide="ignore"):
         tangential = (out["rel_vx"] * out["rel_ax"] + out["rel_vy"] * out["rel_ay"]) / speed
     out["rel_speed"] = speed
     out["rel_accel"] = np.where(speed > 1e-6, tangential, np.hypot(out["rel_ax"], out["rel_ay"]))
     return out
+
+
+def _fit(rows, targets, frame, x, y, dt, cfg, out) -> None:
+    """Fit on ``rows`` (frame-sorted, one track), write derivatives at ``targets`` (within their span)."""
+    f = frame[rows]
+    span = f[-1] - f[0] + 1
+    fps = 1.0 / dt
+    win_v = _odd_window(cfg.velocity_window_s, fps, span)
+    win_a = _odd_window(cfg.accel_window_s, fps, span)
+    idx = frame[targets] - f[0]
+    for coord, vk, ak in ((x, "rel_vx", "rel_ax"), (y, "rel_vy", "rel_ay")):
+        series = coord[rows] if span == len(rows) else np.interp(np.arange(f[0], f[-1] + 1), f, coord[rows])
+        vel, acc = _derivatives(series, dt, win_v, win_a, cfg.polyorder)
+        out[vk][targets] = vel[idx]
+        out[ak][targets] = acc[idx]
 
 
 def ego_motion_from_lights(frame, x, y, vx, vy, num_frames: int, config: DynamicsConfig | None = None):

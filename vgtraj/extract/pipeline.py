@@ -42,7 +42,7 @@ def extract_clip(clip: Clip, config: ExtractConfig | None = None) -> ExtractResu
     num_frames = det["num_frames"]
     ids = track(det, cfg.track)
     dt = 1.0 / float(meta.get("fps") or 10.0)
-    dyn = relative_dynamics(det["frame"], ids, det["x"], det["y"], dt, cfg.dynamics)
+    dyn = relative_dynamics(det["frame"], ids, det["x"], det["y"], dt, cfg.dynamics, reliable=~det["touches_border"])
     ego = det["category"] == EGO
     for k in dyn:  # the ego is the origin: zero relative motion by definition
         dyn[k][ego] = 0.0

@@ -35,8 +35,10 @@ class Box:
 
 @dataclass
 class Light:
-    x: float
-    y: float
+    """A signal disc; ``x``/``y`` scalars or per-frame arrays (a light static in the world moves in the ego frame)."""
+
+    x: float | np.ndarray
+    y: float | np.ndarray
     state: np.ndarray  # [T] LightState codes (0 = not drawn)
 
 
@@ -86,10 +88,11 @@ def render(boxes: list[Box], lights: list[Light] = (), num_frames: int | None = 
         for i, lt in enumerate(lights):
             if lt.state[f] <= 0:
                 continue
-            col, row = _px(lt.x, lt.y, height, width, ppm)
+            lx, ly = float(np.broadcast_to(lt.x, (t,))[f]), float(np.broadcast_to(lt.y, (t,))[f])
+            col, row = _px(lx, ly, height, width, ppm)
             centre = (int(round((col - 0.5) * scale)), int(round((row - 0.5) * scale)))
             cv2.circle(img, centre, int(round(ppm * scale)), pal[SIGNALS[lt.state[f] - 1]], -1, cv2.LINE_8, _SHIFT)
-            for k, v in (("light_frame", f), ("light_index", i), ("light_x", lt.x), ("light_y", lt.y),
+            for k, v in (("light_frame", f), ("light_index", i), ("light_x", lx), ("light_y", ly),
                          ("light_state", lt.state[f])):
                 truth[k].append(v)
     dtypes = dict(agent_frame=np.int32, agent_id=str, agent_type=np.int8, agent_is_ego=bool,
@@ -108,3 +111,25 @@ def moving_box(id: str, t: int, x0: float, y0: float, vx: float, vy: float = 0.0
     y = y0 + vy * s
     heading = np.full(t, np.arctan2(vy, vx + ax * s.mean()) if (vx or vy or ax) else 0.0)
     return Box(id, x, y, heading, **kw)
+
+
+def traffic_clips(count: int, seed: int = 0, num_frames: int = 150, fps: float = 10.0) -> list[Clip]:
+    """Random two-lane traffic around a moving ego (lead car, oncoming cars, parked cars, a light)."""
+    rng = np.random.default_rng(seed)
+    clips = []
+    for i in range(count):
+        ego_v = rng.uniform(0, 10)
+        boxes = [moving_box("lead", num_frames, rng.uniform(6, 8), 0.0, rng.uniform(-0.5, 0.5), fps=fps,
+                            color=(70, 80, 230))]
+        for k in range(3):  # oncoming, spaced along the clip
+            boxes.append(moving_box(f"on{k}", num_frames, 12 + 25 * k, 3.5, -ego_v - rng.uniform(3, 8), fps=fps,
+                                    color=(200, 60, 220 - 40 * k)))
+        for k in range(2):  # parked on the right: static in the world
+            boxes.append(moving_box(f"park{k}", num_frames, 5 + 12 * k, -3.6, -ego_v, fps=fps, color=(60, 200, 230)))
+        boxes.append(moving_box("ped", num_frames, 9.0, -2.2, -ego_v, 0.3, fps=fps, length=0.6, width=0.6,
+                                color=(150, 60, 240), agent_type=1))
+        s = np.arange(num_frames) / fps
+        light = Light(15 - ego_v * s, 1.75, np.full(num_frames, 1 + i % 3, np.int8))
+        lanes = [np.array([[-20.0, 0.0], [20.0, 0.0]]), np.array([[-20.0, 3.5], [20.0, 3.5]])]
+        clips.append(render(boxes, [light], num_frames, fps=fps, lanes=lanes, key=f"traffic{seed}_{i:03d}"))
+    return clips

@@ -38,58 +38,72 @@ class TrackConfig:
 _BIG = 1e6
 
 
+def _pair_tables(cfg: TrackConfig) -> tuple[np.ndarray, np.ndarray]:
+    """[track category, detection category] -> (type penalty, inf = forbidden; colour weight)."""
+    penalty = np.full((4, 4), np.inf)
+    for c in (AGENT, LIGHT, UNKNOWN):
+        penalty[c, c] = 0.0
+    penalty[AGENT, UNKNOWN] = penalty[UNKNOWN, AGENT] = cfg.w_type
+    color_w = np.ones((4, 4))
+    color_w[LIGHT, LIGHT] = 0.0  # a light's colour is its state, which changes
+    return penalty, color_w
+
+
 def track(det: dict, config: TrackConfig | None = None) -> np.ndarray:
     """Track ids (int32, one per detection row of ``detect_clip``'s columns); rows must be frame-sorted."""
     cfg = config or TrackConfig()
-    frame, cat = det["frame"], det["category"]
+    frame, cat = det["frame"], det["category"].astype(np.int64)
     n = len(frame)
     ids = np.full(n, -1, np.int32)
     ids[cat == EGO] = 0
-    pos = np.stack([det["x"], det["y"]], 1).astype(np.float64)
-    color = det["color"].astype(np.float64)
-    aspect = np.log(np.maximum(det["length"], 1e-3) / np.maximum(det["width"], 1e-3)).astype(np.float64)
-    # track state, preallocated (at most one track per detection)
-    t_pos, t_vel = np.zeros((n, 2)), np.zeros((n, 2))
-    t_col, t_asp = np.zeros((n, 3)), np.zeros(n)
-    t_cat, t_last, t_hits = np.zeros(n, np.int8), np.zeros(n, np.int64), np.zeros(n, np.int64)
+    # per detection: [x, y, r, g, b, log aspect]; colours scaled so that the colour gate is 1
+    feat = np.column_stack([det["x"], det["y"], det["color"] / cfg.color_gate,
+                            np.log(np.maximum(det["length"], 1e-3) / np.maximum(det["width"], 1e-3))]).astype(np.float64)
+    penalty, color_w = _pair_tables(cfg)
+    # track state, preallocated (at most one track per detection): last features, velocity, category...
+    t_feat, t_vel = np.zeros((n, 6)), np.zeros((n, 2))
+    t_cat, t_last, t_hits = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64)
     active = np.zeros(0, np.int64)  # track indices (track id = index + 1)
     count = 0
-    bounds = [*np.searchsorted(frame, np.unique(frame)), n]
+    rows_all = np.flatnonzero(cat != EGO)
+    if not rows_all.size:
+        return ids
+    f_rows = frame[rows_all]
+    bounds = np.r_[0, np.flatnonzero(np.diff(f_rows)) + 1, rows_all.size]
     alpha = cfg.velocity_smoothing
     for a, b in zip(bounds[:-1], bounds[1:]):
-        rows = np.flatnonzero(cat[a:b] != EGO) + a
-        f = int(frame[a])
+        rows = rows_all[a:b]
+        f = int(f_rows[a])
         active = active[f - t_last[active] <= cfg.max_gap + 1]
         unmatched = np.ones(rows.size, bool)
-        if active.size and rows.size:
+        if active.size:
             gap = f - t_last[active]
-            pred = t_pos[active] + t_vel[active] * gap[:, None]
-            d = np.linalg.norm(pred[:, None, :] - pos[rows][None], axis=2)
-            gate = np.where(t_hits[active] >= 2, cfg.gate_m, cfg.new_gate_m) + cfg.gap_gate_m * (gap - 1)
+            tf = t_feat[active].copy()
+            tf[:, :2] += t_vel[active] * gap[:, None]  # constant-velocity prediction
+            diff = tf[:, None, :] - feat[rows][None]
+            sq = diff * diff
+            d = np.sqrt(sq[..., 0] + sq[..., 1])
             tc, dc = t_cat[active][:, None], cat[rows][None, :]
-            cd = np.linalg.norm(t_col[active][:, None, :] - color[rows][None], axis=2)
-            cd = np.where((tc == LIGHT) & (dc == LIGHT), 0.0, cd)
-            soft = ((tc == AGENT) & (dc == UNKNOWN)) | ((tc == UNKNOWN) & (dc == AGENT))
-            cost = (d / gate[:, None] + cfg.w_color * cd / cfg.color_gate
-                    + cfg.w_aspect * np.abs(t_asp[active][:, None] - aspect[rows][None])
-                    + np.where(soft, cfg.w_type, 0.0))
-            ok = (d <= gate[:, None]) & (cd <= cfg.color_gate) & ((tc == dc) | soft)
-            ti, dj = linear_sum_assignment(np.where(ok, cost, _BIG))
-            good = ok[ti, dj]
-            ti, dj = ti[good], dj[good]
-            k, r = active[ti], rows[dj]
-            step = (pos[r] - t_pos[k]) / np.maximum(f - t_last[k], 1)[:, None]
-            first = (t_hits[k] < 2)[:, None]
-            t_vel[k] = np.where(first, step, alpha * step + (1 - alpha) * t_vel[k])
-            t_pos[k], t_col[k], t_asp[k], t_last[k] = pos[r], color[r], aspect[r], f
-            t_hits[k] += 1
-            t_cat[k] = np.where(cat[r] != UNKNOWN, cat[r], t_cat[k])  # a track keeps its best category
-            ids[r] = k + 1
-            unmatched[dj] = False
+            cd = np.sqrt(sq[..., 2:5].sum(-1)) * color_w[tc, dc]
+            gate = (np.where(t_hits[active] >= 2, cfg.gate_m, cfg.new_gate_m) + cfg.gap_gate_m * (gap - 1))[:, None]
+            cost = d / gate + cfg.w_color * cd + cfg.w_aspect * np.abs(diff[..., 5]) + penalty[tc, dc]
+            ok = (d <= gate) & (cd <= 1.0) & np.isfinite(cost)
+            if ok.any():
+                ti, dj = linear_sum_assignment(np.where(ok, cost, _BIG))
+                good = ok[ti, dj]
+                ti, dj = ti[good], dj[good]
+                k, r = active[ti], rows[dj]
+                step = (feat[r, :2] - t_feat[k, :2]) / gap[ti][:, None]
+                t_vel[k] = np.where((t_hits[k] < 2)[:, None], step, alpha * step + (1 - alpha) * t_vel[k])
+                t_feat[k] = feat[r]
+                t_last[k] = f
+                t_hits[k] += 1
+                t_cat[k] = np.where(cat[r] != UNKNOWN, cat[r], t_cat[k])  # a track keeps its best category
+                ids[r] = k + 1
+                unmatched[dj] = False
         new = rows[unmatched]
         k = np.arange(count, count + new.size)
-        t_pos[k], t_vel[k], t_col[k], t_asp[k] = pos[new], 0.0, color[new], aspect[new]
-        t_cat[k], t_last[k], t_hits[k] = cat[new], f, 1
+        t_feat[k], t_vel[k], t_cat[k], t_last[k], t_hits[k] = feat[new], 0.0, cat[new], f, 1
         ids[new] = k + 1
         count += new.size
         active = np.concatenate([active, k])

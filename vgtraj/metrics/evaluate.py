@@ -213,11 +213,11 @@ def _preview_gif(clips, fallback) -> bytes:
 
 
 def _log_run(result, pdfs, figures, out: Path, mode, group, run) -> dict:
-    import wandb
-
     mode = mode or os.environ.get("WANDB_MODE", "offline")
     if mode == "disabled" and run is None:
         return {"mode": "disabled"}
+    import wandb
+
     own = run is None
     if own:
         run = wandb.init(project=os.environ.get("WANDB_PROJECT", "vgtraj"), job_type="eval", mode=mode,

@@ -9,7 +9,7 @@ samples at multiples of 2**j, and each level's needed range is derived back from
 
 Space: a small base grid (long edge ≤ ``max_base``) doubled S times, each doubling followed by a
 centre crop to ceil(H / 2**k) × ceil(W / 2**k), so any H×W (portrait or landscape) comes out exactly.
-The last per-frame block does the final doubling; the temporal blocks do the others.
+The per-frame blocks do the last two doublings; the temporal blocks do the others.
 """
 
 from __future__ import annotations
@@ -127,15 +127,17 @@ class Generator(nn.Module):
         self.register_buffer("w_filter", torch.tensor(kaiser, dtype=torch.float32), persistent=False)
         self.w_half_taps = w_filter_taps // 2
 
-        # Spatial plan: the last frame block does the final doubling, temporal blocks the rest.
+        # Spatial plan: each per-frame block doubles (the temporal part ends at 1/4 of H×W, as in the
+        # original's 9×16 of 36×64); the temporal blocks do the remaining doublings, latest first.
         self.sizes = spatial_plan(height, width, max_base)
         doublings = len(self.sizes) - 1
-        t_ups = max(0, doublings - 1)
+        f_ups = min(len(fch), doublings)
+        t_ups = doublings - f_ups
         if t_ups > self.levels:
             raise VgtrajError(f"{height}x{width} needs {doublings} doublings; raise max_base (now {max_base})")
         targets = iter(self.sizes[1:])
         t_sizes = [next(targets) if k >= self.levels - t_ups else None for k in range(self.levels)]
-        f_sizes = [None] * (len(fch) - 1) + [next(targets, None)]
+        f_sizes = [next(targets) if k >= len(fch) - f_ups else None for k in range(len(fch))]
 
         self.const = nn.Parameter(torch.randn(ch[0], *self.sizes[0]))
         self.project = EqLinear(w_dim, ch[0])

@@ -28,12 +28,15 @@ import numpy as np
 from vgtraj.raster.colors import agent_colors
 from vgtraj.raster.config import RasterConfig
 from vgtraj.raster.resample import ego_track, resample, wrap_angle
-from vgtraj.scenario import LightState, Scenario
+from vgtraj.raster.spans import disc_spans, quad_spans, span_pixels
+from vgtraj.scenario import Scenario
 from vgtraj.shards.clip import Clip
 
 SHIFT = 8  # fractional bits of cv2 vertex coordinates
 _ONE = float(1 << SHIFT)
-_SIGNAL_COLOR = {LightState.RED: "red", LightState.YELLOW: "yellow", LightState.GREEN: "green"}
+BACKGROUND, LANE, EGO, RED, YELLOW, GREEN = range(6)  # labels; agents get FIRST_AGENT + k
+FIRST_AGENT = 6
+_PALETTE_LABELS = {"background": BACKGROUND, "lane": LANE, "ego": EGO, "red": RED, "yellow": YELLOW, "green": GREEN}
 _TILE_CACHE = 4
 
 
@@ -50,13 +53,6 @@ class SceneRenderer:
         self.scale = max(config.ppm_along, config.ppm_across) * config.map_supersample  # canvas px per m
         self.margin = float(np.hypot(self.half_along, self.half_across)) + config.lane_width_m + 2 / self.scale
         self._prepare_lanes(sc)
-        # The map canvas is single-channel. With grey background and lanes (the default) it holds the grey
-        # levels themselves and becomes RGB by a cheap GRAY2RGB; otherwise codes 0/1 go through a LUT.
-        bg, lane = config.palette["background"], config.palette["lane"]
-        self.grey_map = len(set(bg)) == 1 and len(set(lane)) == 1 and bg[0] != lane[0]
-        self.codes = (bg[0], lane[0]) if self.grey_map else (0, 1)
-        self.map_lut = np.zeros((256, 1, 3), np.uint8)
-        self.map_lut[0, 0], self.map_lut[1, 0] = bg, lane
         self.tiles = _tile_frames(self.ego_x, self.ego_y, config.map_tile_m)
         self._canvases: OrderedDict[int, tuple[np.ndarray, float, float]] = OrderedDict()
 
@@ -92,7 +88,7 @@ class SceneRenderer:
         self.lane_points, self.lane_starts, self.lane_ends, self.lane_boxes = _pack(simple)
 
     def _canvas(self, tile: int) -> tuple[np.ndarray, float, float]:
-        """Map-code canvas (background, lanes) of one tile and its world origin (x0, y_top)."""
+        """Label canvas (background 0, lane 1) of one tile and its world origin (x0, y_top)."""
         if tile in self._canvases:
             self._canvases.move_to_end(tile)
             return self._canvases[tile]
@@ -100,7 +96,7 @@ class SceneRenderer:
         x0, x1 = self.ego_x[a:b].min() - self.margin, self.ego_x[a:b].max() + self.margin
         y0, y1 = self.ego_y[a:b].min() - self.margin, self.ego_y[a:b].max() + self.margin
         s = self.scale
-        canvas = np.full((int(np.ceil((y1 - y0) * s)) + 1, int(np.ceil((x1 - x0) * s)) + 1), self.codes[0], np.uint8)
+        canvas = np.zeros((int(np.ceil((y1 - y0) * s)) + 1, int(np.ceil((x1 - x0) * s)) + 1), np.uint8)
         pad = self.config.lane_width_m
         box = self.lane_boxes
         near = np.flatnonzero(
@@ -112,15 +108,14 @@ class SceneRenderer:
             fixed[:, 1] = np.rint(((y1 - self.lane_points[:, 1]) * s - 0.5) * _ONE)
             pts = [fixed[self.lane_starts[i]:self.lane_ends[i]] for i in near]
             thickness = max(1, int(round(self.config.lane_width_m * s)))
-            cv2.polylines(canvas, pts, False, int(self.codes[1]), thickness=thickness, lineType=cv2.LINE_8,
-                          shift=SHIFT)
+            cv2.polylines(canvas, pts, False, LANE, thickness=thickness, lineType=cv2.LINE_8, shift=SHIFT)
         self._canvases[tile] = entry = (canvas, x0, y1)
         if len(self._canvases) > _TILE_CACHE:
             self._canvases.popitem(last=False)
         return entry
 
     def _draw_map(self, frames: np.ndarray) -> np.ndarray:
-        """The static map of ``frames`` as RGB [T,H,W,3]: one warp per frame, matrices built at once."""
+        """Map labels of ``frames`` as one tall image [T*H, W]: one warp per frame, matrices built at once."""
         cfg = self.config
         h, w, s = cfg.height, cfg.width, self.scale
         tile_of = np.searchsorted(self.tiles, frames, side="right") - 1
@@ -141,12 +136,8 @@ class SceneRenderer:
         for k in range(len(frames)):
             canvas = self._canvas(int(tile_of[k]))[0]
             cv2.warpAffine(canvas, m[k], (w, h), dst=codes[k * h:(k + 1) * h], flags=flags,
-                           borderMode=cv2.BORDER_CONSTANT, borderValue=int(self.codes[0]))
-        if self.grey_map:
-            rgb = cv2.cvtColor(codes, cv2.COLOR_GRAY2RGB)
-        else:
-            rgb = cv2.LUT(cv2.merge([codes, codes, codes]), self.map_lut)
-        return rgb.reshape(len(frames), h, w, 3)
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=BACKGROUND)
+        return codes
 
     # ---- clips ------------------------------------------------------------------------------------
     def render(self, start: int = 0, num_frames: int | None = None, seed: int = 0, *, clip_id: str | None = None,
@@ -163,18 +154,29 @@ class SceneRenderer:
         agents = self._agents(frames)
         drawn = np.unique(agents["index"][agents["index"] != sc.ego])
         order = np.concatenate([drawn, [sc.ego]])
-        color_of = np.zeros((sc.num_agents, 3), np.uint8)
-        color_of[drawn] = agent_colors(len(drawn), seed, cfg.palette)
-        color_of[sc.ego] = cfg.palette["ego"]
-        rgb = self._draw_map(frames)
-        corners, colour = agents["corners"], [tuple(c) for c in color_of[agents["index"]].tolist()]
-        for k, f in enumerate(agents["frame"].tolist()):  # sorted by frame, ego last within each frame
-            cv2.fillConvexPoly(rgb[f], corners[k], colour[k], cv2.LINE_8, SHIFT)
+        label_of = np.zeros(sc.num_agents, np.int64)
+        label_of[drawn] = FIRST_AGENT + np.arange(len(drawn))
+        label_of[sc.ego] = EGO
+        lut = np.zeros((max(256, FIRST_AGENT + len(drawn)), 3), np.uint8)
+        for name, label in _PALETTE_LABELS.items():
+            lut[label] = cfg.palette[name]
+        lut[FIRST_AGENT:FIRST_AGENT + len(drawn)] = agent_colors(len(drawn), seed, cfg.palette)
+        labels = self._draw_map(frames)
+        if len(lut) > 256:  # more agents in one clip than uint8 labels can name
+            labels = labels.astype(np.uint16)
+        flat = labels.reshape(-1)
+        frame_base = np.arange(t, dtype=np.int64) * (h * w)
+        # pairs are sorted by frame with the ego last, and numpy writes repeated indices in order,
+        # so later boxes (and the ego) win where boxes overlap
+        shape, rows, first, last = quad_spans(agents["col"], agents["row"], h, w)
+        owner, pixels = span_pixels(shape, rows, first, last, w, frame_base[agents["frame"]])
+        flat[pixels] = label_of[agents["index"][owner]]
         lights = self._lights(frames)
-        radius = int(round(cfg.light_diameter_m / 2 * min(cfg.ppm_along, cfg.ppm_across) * _ONE))
-        signal = {int(state): tuple(cfg.palette[name]) for state, name in _SIGNAL_COLOR.items()}
-        for k, f in enumerate(lights["frame"].tolist()):
-            cv2.circle(rgb[f], lights["center"][k], radius, signal[int(lights["state"][k])], -1, cv2.LINE_8, SHIFT)
+        radius = cfg.light_diameter_m / 2 * min(cfg.ppm_along, cfg.ppm_across)
+        shape, rows, first, last = disc_spans(lights["px_col"], lights["px_row"], radius, h, w)
+        owner, pixels = span_pixels(shape, rows, first, last, w, frame_base[lights["frame"]])
+        flat[pixels] = np.array([0, RED, YELLOW, GREEN])[lights["state"][owner]]
+        rgb = _apply_palette(labels, lut).reshape(t, h, w, 3)
         ids = sc.agent_ids
         meta = {
             "clip_id": clip_id or f"{sc.id}_{start:05d}",
@@ -191,7 +193,7 @@ class SceneRenderer:
             "turning": None if turning is None else bool(turning),
             "seed": int(seed),
             "raster_config": cfg.name,
-            "agent_colors": {str(ids[i]): color_of[i].tolist() for i in order},
+            "agent_colors": {str(ids[i]): lut[label_of[i]].tolist() for i in order},
             "palette": {k: list(v) for k, v in cfg.palette.items()},
         }
         truth = self._truth(agents, lights) if with_truth else None
@@ -240,13 +242,14 @@ class SceneRenderer:
             "px_length": (length * np.hypot(ch * cfg.ppm_along, sh * cfg.ppm_across))[keep],
             "px_width": (width * np.hypot(sh * cfg.ppm_along, ch * cfg.ppm_across))[keep],
             "visible": visible[keep],
-            "corners": np.rint(np.stack([col - 0.5, row - 0.5], -1) * _ONE).astype(np.int32)[keep],
+            "col": col[keep], "row": row[keep],
         }
 
     def _lights(self, frames: np.ndarray) -> dict:
         """Every (frame, light) with a known state whose disc touches the frame."""
         cfg, sc = self.config, self.scene
-        empty = {"index": np.zeros(0, int), "frame": np.zeros(0, int)}
+        empty = {"index": np.zeros(0, int), "frame": np.zeros(0, int), "px_col": np.zeros(0), "px_row": np.zeros(0),
+                 "state": np.zeros(0, np.int8)}
         if sc.num_lights == 0:
             return empty
         eh = self.ego_h[frames]
@@ -264,9 +267,7 @@ class SceneRenderer:
         li, fi = li[order], fi[order]
         lx, ly = xe[li, fi], ye[li, fi]
         col, row = cfg.width / 2 - ly * cfg.ppm_across, cfg.height / 2 - lx * cfg.ppm_along
-        center = np.rint(np.stack([col - 0.5, row - 0.5], -1) * _ONE).astype(np.int32)
-        return {"index": li, "frame": fi, "x": lx, "y": ly, "px_col": col, "px_row": row,
-                "state": state[li, fi], "center": [tuple(p) for p in center.tolist()]}
+        return {"index": li, "frame": fi, "x": lx, "y": ly, "px_col": col, "px_row": row, "state": state[li, fi]}
 
     def _truth(self, agents: dict, lights: dict) -> dict[str, np.ndarray]:
         sc = self.scene
@@ -365,6 +366,13 @@ def _shoelace(poly: np.ndarray, count: np.ndarray) -> np.ndarray:
     other = np.take_along_axis(poly, nxt[..., None], 1)
     cross = poly[..., 0] * other[..., 1] - other[..., 0] * poly[..., 1]
     return 0.5 * np.abs(np.where(slot < count[:, None], cross, 0.0).sum(1))
+
+
+def _apply_palette(labels: np.ndarray, lut: np.ndarray) -> np.ndarray:
+    """Tall label image [T*H, W] -> RGB [T*H, W, 3]; cv2.LUT is several times faster than numpy indexing."""
+    if labels.dtype != np.uint8:
+        return np.take(lut, labels, axis=0)
+    return cv2.LUT(cv2.merge([labels, labels, labels]), lut[:256].reshape(256, 1, 3))
 
 
 def _safe_key(text: str) -> str:

@@ -13,7 +13,7 @@ import tarfile
 from collections.abc import Iterable, Iterator
 
 import numpy as np
-import webdataset as wds
+from braceexpand import braceexpand
 
 from vgtraj.errors import InputError
 from vgtraj.shards.clip import Clip
@@ -30,7 +30,7 @@ def expand_shards(specs: str | os.PathLike | Iterable[str | os.PathLike]) -> lis
         if os.path.isdir(spec):
             found = sorted(glob.glob(os.path.join(spec, "*.tar")))
         elif "{" in spec:
-            found = [p for p in wds.shardlists.expand_urls(spec) if os.path.exists(p)]
+            found = [p for p in braceexpand(spec) if os.path.exists(p)]
         elif any(ch in spec for ch in "*?["):
             found = sorted(glob.glob(spec))
         elif os.path.isfile(spec):

@@ -9,7 +9,6 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
-import webdataset as wds
 
 from vgtraj.shards.clip import Clip
 from vgtraj.shards.codec import encode_frames
@@ -37,6 +36,8 @@ def write_shard(path: str | os.PathLike, clips: Iterable[Clip]) -> int:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
+    import webdataset as wds  # imports torch: keep it off the CLI's start-up path
+
     count = 0
     with open(tmp, "wb") as stream:
         with wds.TarWriter(stream) as sink:

@@ -151,7 +151,8 @@ def scenario_from_scenarionet_dict(d: dict, path="<memory>") -> Scenario:
     light_ids = sorted(lights, key=sort_key)
     lights_raw = np.stack([lights[k][1] for k in light_ids]) if light_ids else np.zeros((0, t), np.int16)
     scenario = Scenario(
-        id=sid, source="sumo" if dataset == "sumo" else f"scenarionet:{dataset}", dt=dt,  # contract names SUMO agent_ids=np.array(ids, dtype=str), agent_types=types,
+        id=sid, source="sumo" if dataset == "sumo" else f"scenarionet:{dataset}",  # the contract's name for SUMO
+        dt=dt, agent_ids=np.array(ids, dtype=str), agent_types=types,
         valid=valid, ego=ego, lanes=lanes, lane_types=lane_types,
         lights_pos=np.array([lights[k][0] for k in light_ids], np.float32).reshape(-1, 2),
         lights_state=light_states(lights_raw), lights_raw=lights_raw,

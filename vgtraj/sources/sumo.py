@@ -91,6 +91,7 @@ class SumoConfig:
     map_radius: float = 150.0  # m; lanes and signals this close to the ego's path are kept
     lane_spacing: float = 1.0  # m between resampled lane centre-line points
     time_to_teleport: float = 120.0  # s a jammed vehicle waits before SUMO teleports it (marked invalid)
+    lanechange_duration: float = 2.0  # s a lane change takes (SUMO's default 0 jumps a lane in one step)
 
     def validate(self, where: str = "config") -> SumoConfig:
         if self.networks < 1 or self.scenes_per_network < 1:
@@ -220,8 +221,6 @@ def _pick_egos(win: Window, cfg: SumoConfig, used: set, rng: np.random.Generator
 
 def _scene_dict(win: Window, ego: int, smap, cfg: SumoConfig, scene_id: str, info: dict) -> dict:
     """The ScenarioNet layout (builtins and numpy arrays only) for the scene around ``ego``."""
-    from scipy.spatial import cKDTree
-
     frames = win.valid.shape[1]
     ex, ey = win.x[ego], win.y[ego]
     near = win.valid & (np.hypot(win.x - ex, win.y - ey) <= cfg.agent_radius)
@@ -250,20 +249,17 @@ def _scene_dict(win: Window, ego: int, smap, cfg: SumoConfig, scene_id: str, inf
                          "sumo_vclass": vclass},
         }
     path = np.stack([ex, ey], axis=1)[:: max(1, int(round(1.0 / cfg.step_length)))]
-    lane_ids = list(smap.lanes)
-    owner = np.concatenate([np.full(len(smap.lanes[k][1]), j) for j, k in enumerate(lane_ids)])
-    tree = cKDTree(np.concatenate([smap.lanes[k][1] for k in lane_ids]))
-    hit = sorted({int(owner[p]) for ps in tree.query_ball_point(path, cfg.map_radius) for p in ps})
     map_features = {}
-    for j in hit:
-        kind, pts, width, speed = smap.lanes[lane_ids[j]]
+    for lane_id, (kind, pts, width, speed) in smap.lanes.items():
+        if _distance(path, pts) > cfg.map_radius:
+            continue
         poly = np.concatenate([pts, np.zeros((len(pts), 1))], axis=1).astype(np.float32)
-        map_features[lane_ids[j]] = {"type": kind, "polyline": poly, "width": float(width),
+        map_features[lane_id] = {"type": kind, "polyline": poly, "width": float(width),
                                      "speed_limit_kmh": float(speed * 3.6)}
     lights = {}
     for light in smap.lights:
         sp = np.asarray(light.stop_point)
-        if np.hypot(*(path - sp).T).min() > cfg.map_radius:
+        if _distance(path, sp[None]) > cfg.map_radius:
             continue
         raw = [s[light.link_index] for s in win.signals[light.tls]]
         codes = [SIGNAL_CODES.get(c, SIGNAL_CODES["O"]) for c in raw]
@@ -287,6 +283,11 @@ def _scene_dict(win: Window, ego: int, smap, cfg: SumoConfig, scene_id: str, inf
     metadata["number_summary"] = _number_summary(metadata["object_summary"], lights, map_features)
     return {"id": scene_id, "version": info["version"], "length": frames, "tracks": tracks,
             "dynamic_map_states": lights, "map_features": map_features, "metadata": metadata}
+
+
+def _distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Smallest distance between two point sets (small sets: a dense matrix is fastest)."""
+    return float(np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1).min()))
 
 
 def _object_summary(track: dict, oid: str) -> dict:
@@ -337,7 +338,8 @@ def simulate_network(cfg: SumoConfig, index: int, out_dir: Path, progress=None) 
         smap = sumo_net.read_map(net_path, cfg.lane_spacing)
         ls.start([sumo_net.sumo_binary("sumo"), "-n", str(net_path), "-r", str(routes),
                   "--step-length", str(cfg.step_length), "--seed", str(sim_seed),
-                  "--time-to-teleport", str(cfg.time_to_teleport), "--no-step-log", "--no-warnings",
+                  "--time-to-teleport", str(cfg.time_to_teleport), "--lanechange.duration",
+                  str(cfg.lanechange_duration), "--no-step-log", "--no-warnings",
                   "--xml-validation", "never", "--ignore-route-errors"])
         try:
             info = {"version": f"SUMO {ls.getVersion()[1].split()[-1]}",
@@ -442,6 +444,9 @@ def generate_scenes(out_dir, networks: int = 1, scenes_per_network: int = 2, sec
         while not queue.empty():
             bar.update(queue.get())
     entries = [e for i in sorted(results) for e in results[i]]
+    if not entries:
+        raise VgtrajError(f"no SUMO scene found an ego with >= {cfg.min_neighbors} neighbours within "
+                          f"{cfg.ego_radius} m: raise demand (smaller demand.period) or lower min_neighbors")
     _write_index(out, entries)
     return [out / name for name, _ in entries]
 

@@ -113,11 +113,13 @@ def iter_womd(path: str | os.PathLike, skip_bad: bool = False, counts: dict | No
         try:
             if error is not None:
                 raise error
-            yield parse_record(payload, path, index)
+            scenario = parse_record(payload, path, index)
         except InputError as exc:
             if not skip_bad:
                 raise
             count_skipped(counts, exc)
+            continue
+        yield scenario
 
 
 def count_skipped(counts: dict | None, exc: Exception) -> None:
@@ -135,7 +137,8 @@ def read_womd(path: str | os.PathLike) -> Iterator[Scenario]:
 def scenario_to_proto(s: Scenario):
     """A WOMD ``Scenario`` message holding what the contract holds (no velocity, height or z).
 
-    Agent ids that are not int32 numbers (e.g. nuScenes tokens) are replaced by their index.
+    Agent ids that are not int32 numbers (e.g. nuScenes tokens) are replaced by their index; lane and
+    signal ids come from ``meta["lane_ids"]``/``meta["light_ids"]`` when numeric, else are numbered.
     """
     msg = ScenarioProto(scenario_id=s.id, sdc_track_index=s.ego,
                         current_time_index=int(s.meta.get("current_time_index", 0) or 0))
@@ -148,21 +151,26 @@ def scenario_to_proto(s: Scenario):
         for x, y, length, width, heading, ok in rows:
             track.states.add(center_x=x, center_y=y, length=length, width=width, heading=heading, valid=ok)
     lane_ids = s.meta.get("lane_ids") or []
-    ids_ok = len(lane_ids) == len(s.lanes) and all(str(v).lstrip("-").isdigit() for v in lane_ids)
+    if not (len(lane_ids) == len(s.lanes) and all(str(v).lstrip("-").isdigit() for v in lane_ids)):
+        lane_ids = range(1, len(s.lanes) + 1)
+    lane_ids = [int(v) for v in lane_ids]
     for j, (poly, kind) in enumerate(zip(s.lanes, s.lane_types)):
-        feature = msg.map_features.add(id=int(lane_ids[j]) if ids_ok else j + 1)
+        feature = msg.map_features.add(id=lane_ids[j])
         feature.lane.type = LANE_TYPE_CODE.get(kind, 0)
         for x, y in poly.tolist():
             feature.lane.polyline.add(x=x, y=y)
     light_ids = s.meta.get("light_ids") or []
-    lights_ok = len(light_ids) == s.num_lights and all(str(v).lstrip("-").isdigit() for v in light_ids)
+    if not (len(light_ids) == s.num_lights and all(str(v).lstrip("-").isdigit() for v in light_ids)):
+        # ids past every lane id: no false claim to control a drawn lane, and the order is kept
+        light_ids = range(max(lane_ids, default=0) + 1, max(lane_ids, default=0) + 1 + s.num_lights)
+    light_ids = [int(v) for v in light_ids]
     raw = raw_codes(s)
     for frame in range(s.num_frames):
         dyn = msg.dynamic_map_states.add()
         for k in range(s.num_lights):
             if raw[k, frame] == NOT_OBSERVED:
                 continue
-            ls = dyn.lane_states.add(lane=int(light_ids[k]) if lights_ok else k + 1, state=int(raw[k, frame]))
+            ls = dyn.lane_states.add(lane=light_ids[k], state=int(raw[k, frame]))
             ls.stop_point.x, ls.stop_point.y = (float(v) for v in s.lights_pos[k])
     return msg
 

@@ -186,3 +186,24 @@ class FVDCallback(L.Callback):
         stats = self._stats(detector, batches())
         stats.save(cache, fingerprint)
         return stats
+
+
+class DataAudit(L.Callback):
+    """Writes ``<out_dir>/rank<R>.json``: the clip keys this rank trained on and a checksum of its G.
+
+    For checking a distributed setup: ranks must see disjoint clips and end with identical weights.
+    """
+
+    def __init__(self, out_dir: str):
+        self.out_dir = out_dir
+        self.keys: list[str] = []
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        self.keys.extend(batch.get("key", []))
+
+    def on_train_end(self, trainer, pl_module):
+        checksum = float(sum(p.detach().double().sum() for p in pl_module.G.parameters()))
+        path = Path(self.out_dir) / f"rank{trainer.global_rank}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"rank": trainer.global_rank, "world": trainer.world_size, "keys": self.keys,
+                                    "g_checksum": checksum, "iterations": trainer.global_step}))

@@ -70,6 +70,8 @@ config.yaml (the resolved config). Resume with --ckpt_path DIR/checkpoints/last.
 
 def run_train(argv: list[str]) -> int:
     """LightningCLI over VideoGAN + ShardDataModule; raster size and clip length flow from the data."""
+    import warnings
+
     from lightning.pytorch.cli import LightningCLI
 
     from vgtraj.training.callbacks import FVDCallback, SamplePanel, checkpoint_callback, wandb_logger
@@ -98,6 +100,11 @@ def run_train(argv: list[str]) -> int:
                 kwargs["logger"] = wandb_logger(root, run["project"], run["name"]) if run["wandb"] else False
             return super().instantiate_trainer(**kwargs)
 
+    # argv comes from `vgtraj train ...` (sys.argv stays whole so DDP can relaunch the same command);
+    # manual optimisation checkpoints after the step by design; G_ema is in eval mode by design.
+    for message in ("LightningCLI's args parameter", "Using ModelCheckpoint with manual optimization",
+                    r"Found \d+ module\(s\) in eval mode"):
+        warnings.filterwarnings("ignore", message=message)
     cli = TrainCLI(VideoGAN, ShardDataModule, run=False, args=argv, seed_everything_default=0,
                    save_config_kwargs={"overwrite": True}, trainer_defaults={"default_root_dir": "runs/train"},
                    parser_kwargs={"prog": "vgtraj train", "description": TRAIN_HELP})

@@ -1,7 +1,7 @@
 """Training clips from WebDataset shards, correct under DDP and resumable.
 
 Each (rank, worker) stream is a pure function of the seed and of how many batches were consumed:
-shards are split by node then by worker (``wds.split_by_node`` / ``wds.split_by_worker``), shuffled
+shards are split by node (``wds.split_by_node``) then by worker, shuffled
 per pass with a seeded RNG *after* the split, samples go through a seeded shuffle buffer, and each
 random temporal crop is drawn from an RNG keyed by the sample's position in the stream. Resuming
 therefore skips exactly the samples the interrupted run consumed (counted from the checkpoint's
@@ -61,13 +61,14 @@ class ClipStream(IterableDataset):
         self.batch_size, self.seed, self.shuffle_buffer = batch_size, seed, shuffle_buffer
         self.resampled, self.skip_batches = resampled, skip_batches
 
-    def _passes(self, rank: int, worker: int) -> Iterator[list[str]]:
+    def _passes(self, rank: int, worker: int, num_workers: int) -> Iterator[list[str]]:
         """Shard lists for this rank/worker, one per pass, reshuffled per pass with a seeded RNG."""
         if self.resampled:  # draws with replacement: never runs dry, ranks may overlap
             rng = random.Random(f"{self.seed}/{rank}/{worker}/resampled")
             while True:
                 yield [rng.choice(self.shards) for _ in self.shards]
-        mine = [d["url"] for d in wds.split_by_worker(wds.split_by_node([{"url": u} for u in self.shards]))]
+        on_node = [d["url"] for d in wds.split_by_node([{"url": u} for u in self.shards])]
+        mine = on_node[worker::num_workers]  # as wds.split_by_worker, but for the (rotated) stream id below
         if not mine:
             _, world, _, workers = wds.utils.pytorch_worker_info()
             raise VgtrajError(
@@ -78,10 +79,10 @@ class ClipStream(IterableDataset):
             random.Random(f"{self.seed}/{rank}/{worker}/{epoch}").shuffle(order)
             yield order
 
-    def _long_samples(self, rank: int, worker: int) -> Iterator[dict]:
+    def _long_samples(self, rank: int, worker: int, num_workers: int) -> Iterator[dict]:
         """Raw samples long enough for a window; each carries how many were skipped before it."""
         skipped = 0
-        for order in self._passes(rank, worker):
+        for order in self._passes(rank, worker, num_workers):
             accepted = 0
             for sample in wds.tarfile_to_samples(handler=wds.warn_and_continue)({"url": u} for u in order):
                 if self._long_enough(sample):
@@ -95,10 +96,13 @@ class ClipStream(IterableDataset):
                                   f"{self.clip_frames} frames (data.clip_frames): use shorter windows or longer clips")
 
     def __iter__(self):
-        rank, _, worker, num_workers = wds.utils.pytorch_worker_info()
+        rank, _, loader_worker, num_workers = wds.utils.pytorch_worker_info()
+        # A fresh DataLoader starts its round-robin at worker 0; after k consumed batches the next batch
+        # belongs to stream k % W, so each worker takes over the stream whose turn it now is.
+        worker = (loader_worker + self.skip_batches) % num_workers
         samples = wds.shuffle(self.shuffle_buffer, initial=self.shuffle_buffer,
                               rng=random.Random(f"{self.seed}/{rank}/{worker}/samples"))(
-            self._long_samples(rank, worker))
+            self._long_samples(rank, worker, num_workers))
         to_skip = self.batch_size * batches_for_worker(self.skip_batches, worker, num_workers)
         skipped = 0
         for index, sample in enumerate(samples):

@@ -1,0 +1,65 @@
+"""VideoGAN training through `vgtraj train`'s LightningCLI: learning, counters, checkpoints, exact resume."""
+
+import pytest
+import torch
+from test_training_fixtures import tiny_train_args, trained_run
+
+from vgtraj.shards import iter_clips
+from vgtraj.training.cli import run_train
+from vgtraj.training.generate import load_checkpoint
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    return trained_run(tmp_path_factory.mktemp("training"))
+
+
+def weights(ckpt, prefix):
+    return {k[len(prefix):]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
+
+
+def test_outputs_and_counters(run):
+    ckpts = sorted(p.name for p in (run / "checkpoints").glob("*.ckpt"))
+    assert ckpts == ["iter-0000002.ckpt", "iter-0000004.ckpt", "last.ckpt"]
+    last = load_checkpoint(run / "checkpoints" / "last.ckpt")
+    assert last["global_step"] == 4  # max_steps counts iterations, not G+D optimiser steps
+    assert int(last["state_dict"]["nimg"]) == 4 * 2  # clips seen
+    assert last["hyper_parameters"]["raster"]["height"] == 24  # raster linked from the shards' meta
+    assert last["hyper_parameters"]["train_frames"] == 8  # linked from data.clip_frames
+    assert (run / "samples" / "iter-0000002.gif").is_file() and (run / "config.yaml").is_file()
+
+
+def test_training_moves_G_D_and_G_ema(run):
+    mid = load_checkpoint(run / "checkpoints" / "iter-0000002.ckpt")
+    last = load_checkpoint(run / "checkpoints" / "last.ckpt")
+    for prefix in ("G.", "D.", "G_ema."):
+        a, b = weights(mid, prefix), weights(last, prefix)
+        assert any(not torch.equal(a[k], b[k]) for k in a), f"{prefix} did not change"
+    g, ema = weights(last, "G."), weights(last, "G_ema.")
+    assert any(not torch.equal(g[k], ema[k]) for k in g)  # an average, not a copy
+    assert len(last["optimizer_states"]) == 2
+
+
+def test_D_separates_real_from_generated(run):
+    from vgtraj.training.module import VideoGAN
+
+    model = VideoGAN.load_from_checkpoint(run / "checkpoints" / "last.ckpt", map_location="cpu").eval()
+    real = torch.stack([torch.from_numpy(c.frames[:8]).permute(3, 0, 1, 2) for c in iter_clips(run.parent / "shards")
+                        if c.num_frames >= 8]).float() / 127.5 - 1
+    with torch.no_grad():
+        fake = model.G(model.G.make_noise(len(real), 8, generator=torch.Generator().manual_seed(0)))
+        assert model.D(real).mean() > model.D(fake).mean()
+
+
+def test_resume_repeats_the_uninterrupted_run_exactly(run, tmp_path):
+    shards = run.parent / "shards"
+    run_train(tiny_train_args(shards, tmp_path / "resumed", max_steps=4,
+                              extra=["--ckpt_path", str(run / "checkpoints" / "iter-0000002.ckpt")]))
+    a = load_checkpoint(run / "checkpoints" / "last.ckpt")
+    b = load_checkpoint(tmp_path / "resumed" / "checkpoints" / "last.ckpt")
+    assert b["global_step"] == 4
+    for k, v in a["state_dict"].items():
+        assert torch.equal(v, b["state_dict"][k]), k
+    for sa, sb in zip(a["optimizer_states"], b["optimizer_states"]):
+        for pa, pb in zip(sa["state"].values(), sb["state"].values()):
+            assert torch.equal(pa["exp_avg"], pb["exp_avg"])

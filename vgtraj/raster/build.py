@@ -1,0 +1,276 @@
+"""`vgtraj rasterize`: scenes -> WebDataset shards of clips, resumable and splittable across machines.
+
+Two passes. *Plan*: every input scene is read once, cut into windows and turn-balanced; the chosen
+windows, in a fixed order, are saved to ``plan.json`` (reused by a rerun with the same inputs and
+parameters), so shard ``i`` always holds the same clips. *Render*: shards of ``clips_per_shard`` clips are
+rendered by worker processes and written atomically (``write_shard``: tmp + rename); a rerun skips
+finished shards and redoes partial ones. ``part=(i, n)`` takes every n-th input file starting at i, so n
+independent jobs (SLURM array, Kubernetes) build one dataset into one folder; the job that finishes
+last also writes the combined ``manifest.json`` and ``DATA_CARD.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import os
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from vgtraj.errors import InputError, VgtrajError
+from vgtraj.raster.config import RasterConfig
+from vgtraj.shards.cards import clip_stats, merge_stats, write_card
+
+log = logging.getLogger(__name__)
+PLAN_VERSION = 1
+
+
+def build_dataset(inputs, out, config: RasterConfig, *, workers: int = 1, max_clips: int | None = None,
+                  part: tuple[int, int] = (0, 1), clips_per_shard: int = 64, seed: int = 0,
+                  command: str | None = None, progress: bool = True) -> dict:
+    """Build (or resume) the dataset in ``out``; returns this part's manifest."""
+    from vgtraj.sources.detect import expand_paths
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    index, count = part
+    if not (0 <= index < count):
+        raise VgtrajError(f"--part {index}/{count}: need 0 <= i < n")
+    if clips_per_shard < 1:
+        raise VgtrajError("--clips-per-shard must be at least 1")
+    files = [str(p) for p, _ in expand_paths(inputs)]
+    if not files:
+        raise InputError(", ".join(map(str, inputs)), "no scene files found")
+    mine = files[index::count]
+    tag = "" if count == 1 else f"-p{index:03d}of{count:03d}"
+    share = None if max_clips is None else max_clips // count + (1 if index < max_clips % count else 0)
+    params = {"config": config.to_dict(), "max_clips": share, "seed": seed, "clips_per_shard": clips_per_shard,
+              "files": [[f, os.path.getsize(f)] for f in mine], "version": PLAN_VERSION}
+    plan = _load_or_make_plan(out / f"plan{tag}.json", params, mine, config, share, seed, workers, progress)
+    entries = plan["clips"]
+    shards = [entries[i:i + clips_per_shard] for i in range(0, len(entries), clips_per_shard)]
+    names = [f"clips{tag}-{k:06d}.tar" for k in range(len(shards))]
+    stats_dir = out / ".stats"
+    stats_dir.mkdir(exist_ok=True)
+    todo = [k for k, name in enumerate(names) if not (out / name).exists() or not (stats_dir / f"{name}.json").exists()]
+    if len(todo) < len(names):
+        log.info("resuming: %d of %d shards already complete", len(names) - len(todo), len(names))
+    tasks = [(str(out / names[k]), shards[k], plan["files"], config.to_dict()) for k in todo]
+    _run(tasks, workers, progress, total=sum(len(shards[k]) for k in todo))
+    manifest = _manifest(out, names, stats_dir, plan, config, mine, part, command)
+    _write_json(out / f"manifest{tag}.json", manifest)
+    if count == 1:
+        write_card(out / "DATA_CARD.md", manifest)
+    else:
+        _combine_parts(out, count, command)
+    return manifest
+
+
+# ---- plan -------------------------------------------------------------------------------------------
+def _load_or_make_plan(path: Path, params: dict, files: list[str], config: RasterConfig, max_clips, seed: int,
+                       workers: int, progress: bool) -> dict:
+    fingerprint = hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()
+    if path.exists():
+        try:
+            plan = json.loads(path.read_text())
+            if plan.get("fingerprint") == fingerprint:
+                return plan
+            log.info("%s was made for other inputs or parameters: planning again", path.name)
+        except json.JSONDecodeError:
+            log.info("%s is unreadable: planning again", path.name)
+    from vgtraj.raster.windows import balance
+
+    per_file = _map(_plan_file, [(f, config.to_dict()) for f in files], workers, progress, "planning", len(files))
+    candidates, counts = [], {"scenarios": 0, "skipped": 0, "errors": []}
+    for fi, (scenes, file_counts) in enumerate(per_file):
+        counts["scenarios"] += file_counts["scenarios"]
+        counts["skipped"] += file_counts["skipped"]
+        counts["errors"] += file_counts["errors"][:20]
+        for record, sid, windows in scenes:
+            for w in windows:
+                candidates.append({"file": fi, "record": record, "scenario_id": sid, **w})
+    turning = np.array([c["turning"] for c in candidates], bool)
+    keep = balance(turning, config.turn_fraction, max_clips, seed)
+    chosen = [candidates[i] for i in keep]
+    for c in chosen:
+        c["seed"] = zlib.crc32(f"{seed}:{c['scenario_id']}:{c['start']}".encode()) & 0x7FFFFFFF
+    plan = {
+        "fingerprint": fingerprint,
+        "files": files,
+        "counts": {
+            **counts,
+            "windows": len(candidates),
+            "windows_turning": int(turning.sum()),
+            "natural_turning_fraction": round(float(turning.mean()), 4) if len(turning) else None,
+        },
+        "clips": chosen,
+    }
+    _write_json(path, plan)
+    return plan
+
+
+def _plan_file(task) -> tuple[list, dict]:
+    """Windows of every scene in one input file: [(record, scenario id, [window dicts])], counts."""
+    from vgtraj.raster.resample import ego_track, resample
+    from vgtraj.raster.windows import cut_windows
+    from vgtraj.sources import iter_scenarios
+
+    path, cfg_dict = task
+    config = RasterConfig(**cfg_dict)
+    counts: dict = {}
+    scenes = []
+    for record, scenario in enumerate(iter_scenarios([path], skip_bad=True, counts=counts)):
+        _, _, heading, valid = ego_track(resample(scenario, config.fps))
+        windows = [dataclasses.asdict(w) for w in cut_windows(heading, valid, config)]
+        scenes.append((record, scenario.id, windows))
+    return scenes, counts
+
+
+# ---- render -----------------------------------------------------------------------------------------
+def _run(tasks: list, workers: int, progress: bool, total: int) -> None:
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc="rasterize", unit="clip", disable=not progress or not tasks) as bar:
+        for done in _imap(_build_shard, tasks, workers):
+            bar.update(done)
+
+
+def _map(fn, tasks, workers, progress, desc, total):
+    from tqdm import tqdm
+
+    return list(tqdm(_imap(fn, tasks, workers), total=total, desc=desc, unit="file", disable=not progress))
+
+
+def _imap(fn, tasks, workers):
+    """In-process for one worker (debuggable, monkeypatchable); otherwise a spawn pool, order kept."""
+    if workers <= 1 or len(tasks) <= 1:
+        _init_worker()
+        yield from map(fn, tasks)
+        return
+    import multiprocessing as mp
+
+    with mp.get_context("spawn").Pool(min(workers, len(tasks)), initializer=_init_worker) as pool:
+        yield from pool.imap(fn, tasks)
+
+
+def _init_worker() -> None:
+    import cv2
+
+    cv2.setNumThreads(1)  # one process = one core; OpenCV's threads only add overhead at 96x54
+
+
+_cursor: dict = {}
+
+
+def _scenario(path: str, record: int):
+    """The ``record``-th scenario of ``path``; continues the last file's iterator when it can."""
+    from vgtraj.sources import iter_scenarios
+
+    state = _cursor.get("state")
+    if state is None or state[0] != path or state[1] > record:
+        state = [path, -1, None, iter(iter_scenarios([path], skip_bad=True))]
+    while state[1] < record:
+        state[2] = next(state[3], None)
+        state[1] += 1
+        if state[2] is None:
+            raise InputError(path, f"has fewer scenarios than when it was planned (record {record}); "
+                                   "remove plan*.json to plan again", record=record)
+    _cursor["state"] = state
+    return state[2]
+
+
+def _build_shard(task) -> int:
+    from vgtraj.raster.render import SceneRenderer
+    from vgtraj.shards import write_shard
+
+    shard_path, entries, files, cfg_dict = task
+    config = RasterConfig(**cfg_dict)
+    stats = []
+
+    def clips():
+        renderer, current = None, None
+        for e in entries:
+            key = (e["file"], e["record"])
+            if key != current:
+                scenario = _scenario(files[e["file"]], e["record"])
+                if scenario.id != e["scenario_id"]:
+                    raise InputError(files[e["file"]], f"record {e['record']} is now scenario {scenario.id}, "
+                                     f"planned {e['scenario_id']}; remove plan*.json to plan again")
+                renderer, current = SceneRenderer(scenario, config), key
+            clip = renderer.render(e["start"], e["num_frames"], e["seed"], turning=e["turning"],
+                                   whole_scene=e["whole_scene"])
+            clip.meta["heading_change_deg"] = e["heading_change_deg"]
+            stats.append(clip_stats(clip))
+            yield clip
+
+    write_shard(shard_path, clips())
+    stats_path = Path(shard_path).parent / ".stats" / f"{Path(shard_path).name}.json"
+    _write_json(stats_path, {"clips": stats})
+    return len(entries)
+
+
+# ---- manifest ---------------------------------------------------------------------------------------
+def _manifest(out: Path, names: list[str], stats_dir: Path, plan: dict, config: RasterConfig, files: list[str],
+              part: tuple[int, int], command: str | None) -> dict:
+    shard_rows, clip_rows = [], []
+    for name in names:
+        data = (out / name).read_bytes()
+        stats = json.loads((stats_dir / f"{name}.json").read_text())["clips"]
+        clip_rows += stats
+        shard_rows.append({"name": name, "clips": len(stats), "bytes": len(data),
+                           "sha256": hashlib.sha256(data).hexdigest()})
+    summary = merge_stats(clip_rows)
+    total_bytes = sum(s["bytes"] for s in shard_rows)
+    summary["bytes_per_clip"] = round(total_bytes / max(1, summary["clips"]), 1)
+    return {
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "command": command,
+        "part": list(part),
+        "inputs": files,
+        "config": config.to_dict(),
+        "counts": {**{k: v for k, v in plan["counts"].items() if k != "errors"}, **summary},
+        "errors": plan["counts"].get("errors", [])[:20],
+        "shards": shard_rows,
+    }
+
+
+def _combine_parts(out: Path, count: int, command: str | None) -> None:
+    """When every part's manifest is present, write the dataset's manifest.json and DATA_CARD.md."""
+    parts = [out / f"manifest-p{i:03d}of{count:03d}.json" for i in range(count)]
+    if not all(p.exists() for p in parts):
+        missing = sum(not p.exists() for p in parts)
+        log.info("%d of %d parts still missing: the last one to finish writes manifest.json", missing, count)
+        return
+    manifests = [json.loads(p.read_text()) for p in parts]
+    clip_rows = [c for m in manifests for s in m["shards"]
+                 for c in json.loads((out / ".stats" / f"{s['name']}.json").read_text())["clips"]]
+    summary = merge_stats(clip_rows)
+    shards = [s for m in manifests for s in m["shards"]]
+    summary["bytes_per_clip"] = round(sum(s["bytes"] for s in shards) / max(1, summary["clips"]), 1)
+    counts = {k: sum(m["counts"].get(k, 0) or 0 for m in manifests)
+              for k in ("scenarios", "skipped", "windows", "windows_turning")}
+    counts["natural_turning_fraction"] = round(counts["windows_turning"] / max(1, counts["windows"]), 4)
+    combined = {
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "command": command.replace(f"--part {manifests[-1]['part'][0]}/{count}", f"--part $i/{count}")
+        if command else None,
+        "part": [0, count],
+        "inputs": [f for m in manifests for f in m["inputs"]],
+        "config": manifests[0]["config"],
+        "counts": {**counts, **summary},
+        "errors": [e for m in manifests for e in m["errors"]][:20],
+        "shards": shards,
+    }
+    _write_json(out / "manifest.json", combined)
+    write_card(out / "DATA_CARD.md", combined)
+
+
+def _write_json(path: Path, data) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+    os.replace(tmp, path)

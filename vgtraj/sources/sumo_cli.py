@@ -1,0 +1,40 @@
+"""`vgtraj sumo`: simulate SUMO traffic and write ScenarioNet-compatible scene pickles."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+
+def register(commands, bench) -> None:
+    p = commands.add_parser(
+        "sumo", help="simulate SUMO traffic into ScenarioNet-compatible scene pickles",
+        description="Generate varied road networks (grid, spider, random, perturbed grid) with actuated signals, "
+        "random demand with a vehicle mix, simulate them with libsumo at 0.1 s and cut scenes around egos with "
+        "enough traffic. Writes sd_sumo_<id>.pkl plus dataset_summary.pkl / dataset_mapping.pkl into --out "
+        "(a ScenarioNet database folder). Same seed -> identical scenes. Flags override the --config preset.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--out", required=True, help="output folder (created if missing)")
+    p.add_argument("--config", default=None, help="preset YAML, e.g. conf/sumo/default.yaml (all knobs)")
+    p.add_argument("--networks", type=int, default=None, help="networks to generate (preset default 2)")
+    p.add_argument("--scenes-per-network", type=int, default=None, help="scenes cut from each network (default 5)")
+    p.add_argument("--seconds", type=float, default=None, help="length of each scene in seconds (default 15)")
+    p.add_argument("--seed", type=int, default=None, help="master seed (default 0)")
+    p.add_argument("--warmup", type=float, default=None, help="seconds simulated before the first scene (default 200)")
+    p.add_argument("--workers", type=int, default=None, help="parallel processes, one network each (default: CPUs)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from vgtraj.sources.sumo import generate_scenes
+
+    start = time.perf_counter()
+    paths = generate_scenes(args.out, networks=args.networks, scenes_per_network=args.scenes_per_network,
+                            seconds=args.seconds, seed=args.seed, config=args.config, workers=args.workers,
+                            progress=not args.no_progress, warmup=args.warmup)
+    elapsed = time.perf_counter() - start
+    print(json.dumps({"out": str(args.out), "scenes": len(paths), "seconds": round(elapsed, 2),
+                      "scenes_per_s": round(len(paths) / elapsed, 3) if elapsed > 0 else None}))
+    return 0 if paths else 1
