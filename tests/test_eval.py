@@ -21,10 +21,22 @@ def traffic(n, seed, prefix, scale=1.0, frames=30):
     rng = np.random.default_rng(seed)
     clips = []
     for i in range(n):
-        boxes = [moving_box(f"a{a}", frames, rng.uniform(-8, 8), rng.choice([-3.0, 3.0]), rng.uniform(-3, 3),
-                            length=rng.uniform(4.0, 5.0) * scale, width=1.9, color=COLORS[a])
-                 for a in range(rng.integers(1, 4))]
-        lights = [Light(rng.uniform(2, 8), 4.0, np.full(frames, rng.choice([1, 3]), np.int8))] if i % 4 else []
+        boxes = [
+            moving_box(
+                f"a{a}",
+                frames,
+                rng.uniform(-8, 8),
+                rng.choice([-3.0, 3.0]),
+                rng.uniform(-3, 3),
+                length=rng.uniform(4.0, 5.0) * scale,
+                width=1.9,
+                color=COLORS[a],
+            )
+            for a in range(rng.integers(1, 4))
+        ]
+        lights = (
+            [Light(rng.uniform(2, 8), 4.0, np.full(frames, rng.choice([1, 3]), np.int8))] if i % 4 else []
+        )
         clips.append(render(boxes, lights, num_frames=frames, key=f"{prefix}{i:03d}"))
     return clips
 
@@ -35,7 +47,9 @@ def shards(tmp_path_factory):
     write_shard(root / "real.tar", traffic(12, 0, "r"))
     write_shard(root / "gen.tar", traffic(8, 1, "g"))
     rng = np.random.default_rng(5)
-    noise = [Clip(f"n{i}", rng.integers(0, 256, (30, 96, 54, 3), dtype=np.uint8), {"fps": 10}) for i in range(4)]
+    noise = [
+        Clip(f"n{i}", rng.integers(0, 256, (30, 96, 54, 3), dtype=np.uint8), {"fps": 10}) for i in range(4)
+    ]
     write_shard(root / "noise.tar", noise)
     return root
 
@@ -49,7 +63,9 @@ def run_eval(capsys, *args):
 def test_eval_writes_metrics_plots_report_and_an_offline_wandb_run(shards, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("WANDB_MODE", "offline")
     out = tmp_path / "out"
-    rc, metrics = run_eval(capsys, "--real", shards / "real.tar", "--generated", shards / "gen.tar", "--out", out)
+    rc, metrics = run_eval(
+        capsys, "--real", shards / "real.tar", "--generated", shards / "gen.tar", "--out", out
+    )
     assert rc == 0
     assert set(metrics["features"]) == set(FEATURES)
     for name, f in metrics["features"].items():
@@ -63,7 +79,10 @@ def test_eval_writes_metrics_plots_report_and_an_offline_wandb_run(shards, tmp_p
         assert (out / f"{name}.png").stat().st_size > 0 and (out / f"{name}.svg").stat().st_size > 0
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == 3 and html.count("data:image/gif;base64,") == 2
-    assert metrics["wandb"]["mode"] == "offline" and list((out / "wandb").glob("offline-run-*"))
+    assert metrics["wandb"]["mode"] == "offline"
+    media = next((out / "wandb").glob("offline-run-*")) / "files" / "media"
+    assert len(list((media / "images" / "eval" / "figures").glob("*.png"))) == 3
+    assert list((media / "table" / "eval").glob("pdfs*.table.json"))  # binned PDFs, not raw samples
 
 
 def test_noise_clips_score_far_above_the_real_floor(shards):
@@ -80,13 +99,102 @@ def test_noise_clips_score_far_above_the_real_floor(shards):
 
 def test_missing_and_corrupt_inputs_are_one_line_errors(shards, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("WANDB_MODE", "disabled")
-    rc = main(["eval", "--real", str(shards / "real.tar"), "--generated", str(tmp_path / "nope"),
-               "--out", str(tmp_path / "o")])
+    rc = main(
+        [
+            "eval",
+            "--real",
+            str(shards / "real.tar"),
+            "--generated",
+            str(tmp_path / "nope"),
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and "nope" in err and "no such shard" in err and "Traceback" not in err
     bad = tmp_path / "bad.tar"
     bad.write_bytes(b"this is not a tar file at all" * 20)
-    rc = main(["eval", "--real", str(bad), "--generated", str(shards / "gen.tar"), "--out", str(tmp_path / "o")])
+    rc = main(
+        ["eval", "--real", str(bad), "--generated", str(shards / "gen.tar"), "--out", str(tmp_path / "o")]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and "bad.tar" in err
     assert not (tmp_path / "o" / "report.html").exists()
+
+
+@pytest.mark.slow
+def test_eval_from_a_tiny_checkpoint(tmp_path_factory, tmp_path, capsys, monkeypatch):
+    from test_training_fixtures import trained_run
+
+    monkeypatch.setenv("WANDB_MODE", "disabled")
+    run = trained_run(tmp_path_factory.mktemp("training"))
+    rc, metrics = run_eval(
+        capsys,
+        "--real",
+        run.parent / "shards",
+        "--ckpt",
+        run / "checkpoints" / "last.ckpt",
+        "--num",
+        3,
+        "--seconds",
+        1.5,
+        "--out",
+        tmp_path,
+    )
+    assert (
+        rc == 0 and metrics["counts"]["generated_clips"] == 3 and metrics["counts"]["generated_frames"] == 45
+    )
+    assert set(metrics["features"]) == set(FEATURES) and metrics["inputs"]["ckpt"].endswith("last.ckpt")
+    assert list((tmp_path / "generated").glob("gen-*.tar")) and (tmp_path / "report.html").is_file()
+
+
+@pytest.mark.slow
+def test_callback_logs_scene_statistics_during_training(tmp_path_factory, tmp_path, monkeypatch):
+    """SceneStatsEval inside a real (tiny) `vgtraj train` run with an offline W&B logger."""
+    from test_training_fixtures import tiny_train_args, trained_run
+
+    from vgtraj.training.cli import run_train
+
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    shards = trained_run(tmp_path_factory.mktemp("training")).parent / "shards"
+    args = tiny_train_args(
+        shards,
+        tmp_path,
+        max_steps=2,
+        every=2,
+        extra=[
+            "--trainer.callbacks+=vgtraj.metrics.callback.SceneStatsEval",
+            "--trainer.callbacks.every=2",
+            "--trainer.callbacks.num_clips=3",
+            "--trainer.callbacks.seconds=1.0",
+        ],
+    )
+    args[args.index("--run.wandb") + 1] = "true"
+    run_train(args)
+    assert sorted(p.name for p in (tmp_path / "eval" / "iter-0000002").glob("*.png")) == [
+        "dynamics.png",
+        "lights.png",
+        "static.png",
+    ]
+    media = next((tmp_path / "wandb").glob("offline-run-*")) / "files" / "media"
+    assert {p.name.split("_")[0] for p in (media / "images" / "eval" / "figures").glob("*.png")} == {
+        "static",
+        "dynamics",
+        "lights",
+    }
+    assert list((media / "table" / "eval").glob("pdfs*.json"))
+
+
+def test_extracted_tables_folder_gives_the_same_statistics_as_the_shards(shards, tmp_path):
+    from vgtraj.extract import extract_clip, write_tables
+    from vgtraj.shards import iter_clips
+
+    for clip in iter_clips(shards / "real.tar"):
+        write_tables(extract_clip(clip), tmp_path)
+    params = StatsParams()
+    from_shards = load_side(shards / "real.tar", "real", params, progress=False).stats
+    from_tables = load_side(tmp_path, "real", params, progress=False).stats
+    for name in ("sizes", "rel_speed", "min_edge_distance", "ego_speed_red"):
+        assert np.allclose(
+            np.sort(from_shards.samples[name]), np.sort(from_tables.samples[name]), atol=1e-5
+        ), name

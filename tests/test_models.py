@@ -131,3 +131,16 @@ def test_full_width_parameter_counts():
     g, d = count_params(Generator(96, 54)), count_params(Discriminator(96, 54, 128))
     assert 75e6 < g < 95e6  # reference: 83.2M
     assert 35e6 < d < 60e6  # reference: 46.4M
+
+
+@pytest.mark.slow
+def test_full_width_generator_chunks_match_one_pass():
+    torch.manual_seed(0)
+    G = Generator(96, 54).eval()
+    z = noise(G, 1, 40, 0)
+    with torch.no_grad():
+        full = G(z)
+        chunked = torch.cat(list(G.synthesize_chunks(z, chunk_frames=32)), dim=2)
+    assert full.shape == (1, 3, 40, 96, 54)
+    assert 0.05 < full.std() < 1.0  # roughly [-1, 1] at initialisation
+    torch.testing.assert_close(chunked, full, atol=1e-5, rtol=0)

@@ -10,8 +10,9 @@ from PIL import Image
 
 from vgtraj.extract.synth import moving_box, render
 from vgtraj.metrics.divergence import binned_pdfs, compare, load_config
+from vgtraj.metrics.evaluate import preview_gif
 from vgtraj.metrics.scene_stats import FEATURES, SceneStats
-from vgtraj.report.html import clips_gif, write_report
+from vgtraj.report.html import write_report
 from vgtraj.report.plots import FIGURES, eval_figures, sweep_figure
 
 
@@ -37,10 +38,16 @@ def report(tmp_path_factory):
     pdfs = {"real": binned_pdfs(real, config), "generated": binned_pdfs(gen, config)}
     figures = eval_figures(pdfs, config, result, out)
     clips = [render([moving_box("a", 12, 5.0, 3.0, -2.0)], num_frames=12, key=f"k{i}") for i in range(3)]
-    previews = {"real": clips_gif(clips), "generated": clips_gif(clips[:1])}
-    path = write_report(out / "report.html", title="test report", result=result, config=config,
-                        figures={k: v["png"] for k, v in figures.items()}, previews=previews,
-                        extra={"Safety": {"real": {"collision_rate": 0.1}, "generated": {"collision_rate": 0.2}}})
+    previews = {"real": preview_gif(clips), "generated": preview_gif(clips[:1])}
+    path = write_report(
+        out / "report.html",
+        title="test report",
+        result=result,
+        config=config,
+        figures={k: v["png"] for k, v in figures.items()},
+        previews=previews,
+        extra={"Safety": {"real": {"collision_rate": 0.1}, "generated": {"collision_rate": 0.2}}},
+    )
     return out, path.read_text(), figures
 
 
@@ -58,26 +65,30 @@ def test_every_paper_figure_is_written_with_its_panels(report):
 def test_report_inlines_every_figure_and_the_previews(report):
     out, html, _ = report
     for name in FIGURES:
-        match = re.search(rf"id='fig-{name}' alt='{name}' src='data:image/png;base64,([A-Za-z0-9+/=]+)'", html)
+        match = re.search(
+            rf"id='fig-{name}' alt='{name}' src='data:image/png;base64,([A-Za-z0-9+/=]+)'", html
+        )
         assert match, name
         assert base64.b64decode(match.group(1)) == (out / f"{name}.png").read_bytes()
     gifs = re.findall(r"src='data:image/gif;base64,([A-Za-z0-9+/=]+)'", html)
     assert len(gifs) == 2
     with Image.open(io.BytesIO(base64.b64decode(gifs[0]))) as gif:
-        assert gif.n_frames == 12 and gif.width == 3 * (3 * 54 + 2 * 2)
+        assert gif.n_frames == 12 and gif.width == 3 * 3 * 54 + 2 * 2  # one row of three clips
 
 
 def test_report_is_self_contained_and_lists_every_feature(report):
     _, html, _ = report
     assert not re.search(r"""(src|href)=['"]?(https?:)?//""", html)  # nothing fetched from the network
-    table = html[html.index("<table id='metrics'>"):html.index("</table>")]
+    table = html[html.index("<table id='metrics'>") : html.index("</table>")]
     assert all(f"<td>{name}</td>" in table for name in FEATURES)
     assert "no generated samples" in table  # the empty feature says why it has no number
     assert "<table id='safety'>" in html
 
 
 def test_sweep_figure_plots_trials(tmp_path):
-    rows = [{"raster_config": f"scale_{s}", "mean_jsd": 0.1 * s, "mean_jsd_floor": 0.05, "sizes_jsd": 0.2}
-            for s in (3, 5, 4)]
+    rows = [
+        {"raster_config": f"scale_{s}", "mean_jsd": 0.1 * s, "mean_jsd_floor": 0.05, "sizes_jsd": 0.2}
+        for s in (3, 5, 4)
+    ]
     paths = sweep_figure(rows, "raster_config", FEATURES, tmp_path / "sweep")
     assert paths["png"].stat().st_size > 0 and paths["svg"].exists()

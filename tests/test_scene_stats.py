@@ -5,8 +5,21 @@ import pytest
 
 from vgtraj.metrics.scene_stats import FEATURES, box_corners, box_gap, compute_stats
 
-TRACK_COLS = ("clip", "frame", "track_id", "category", "x", "y", "heading", "length", "width", "area",
-              "touches_border", "rel_speed", "rel_accel")
+TRACK_COLS = (
+    "clip",
+    "frame",
+    "track_id",
+    "category",
+    "x",
+    "y",
+    "heading",
+    "length",
+    "width",
+    "area",
+    "touches_border",
+    "rel_speed",
+    "rel_accel",
+)
 
 
 def tracks(*rows):
@@ -15,10 +28,36 @@ def tracks(*rows):
     return {name: np.array(values) for name, values in zip(TRACK_COLS, cols)}
 
 
-def row(clip, frame, tid, cat, x=0.0, y=0.0, heading=0.0, length=4.0, width=2.0, area=None, border=False,
-        speed=np.nan, accel=np.nan):
-    return (clip, frame, tid, cat, x, y, heading, length, width, length * width if area is None else area,
-            border, speed, accel)
+def row(
+    clip,
+    frame,
+    tid,
+    cat,
+    x=0.0,
+    y=0.0,
+    heading=0.0,
+    length=4.0,
+    width=2.0,
+    area=None,
+    border=False,
+    speed=np.nan,
+    accel=np.nan,
+):
+    return (
+        clip,
+        frame,
+        tid,
+        cat,
+        x,
+        y,
+        heading,
+        length,
+        width,
+        length * width if area is None else area,
+        border,
+        speed,
+        accel,
+    )
 
 
 def lights(*rows):
@@ -47,7 +86,9 @@ def test_frame_features_have_the_known_values():
     assert sorted(s.samples["rel_speed"]) == [1.0, 2.0, 3.0]
     assert sorted(s.samples["rel_accel"]) == [-1.0, 0.0, 0.5]
     assert s.safety["collision_frames"] == 1 and s.safety["collision_rate"] == pytest.approx(1 / 3)
-    assert set(FEATURES) == set(s.samples) and all(len(s.sample_clips[f]) == len(s.samples[f]) for f in FEATURES)
+    assert set(FEATURES) == set(s.samples) and all(
+        len(s.sample_clips[f]) == len(s.samples[f]) for f in FEATURES
+    )
 
 
 def test_sizes_count_agents_and_lights_inside_the_frame_only():
@@ -100,9 +141,11 @@ def inside(quad, point):
 
 def test_ego_speed_near_lights_is_one_sample_per_frame():
     lt = lights(
-        ("c", 0, 1, 5.0, 3.0, 3, 8.0), ("c", 0, 2, 6.0, -3.0, 3, 8.0),  # two near greens, same frame -> 1 sample
+        ("c", 0, 1, 5.0, 3.0, 3, 8.0),
+        ("c", 0, 2, 6.0, -3.0, 3, 8.0),  # two near greens, same frame -> 1 sample
         ("c", 1, 1, 30.0, 0.0, 3, 9.0),  # green but 30 m away: not near
-        ("c", 2, 3, 4.0, 2.0, 1, 0.0), ("c", 3, 3, 4.0, 2.0, 1, np.nan),  # red: 0 m/s, then unknown speed
+        ("c", 2, 3, 4.0, 2.0, 1, 0.0),
+        ("c", 3, 3, 4.0, 2.0, 1, np.nan),  # red: 0 m/s, then unknown speed
     )
     s = compute_stats(tracks(row("c", 0, 0, "ego")), lt, num_frames={"c": 4})
     assert s.samples["ego_speed_green"].tolist() == [8.0]
@@ -111,8 +154,12 @@ def test_ego_speed_near_lights_is_one_sample_per_frame():
 
 def _red_light_case(state, agent_x):
     """An agent at y=0 driving forward past a light at x=5, y=1 (in its lane) over two frames."""
-    t = tracks(row("c", 0, 0, "ego", y=-10.0), row("c", 1, 0, "ego", y=-10.0),
-               row("c", 0, 7, "agent", x=agent_x[0]), row("c", 1, 7, "agent", x=agent_x[1]))
+    t = tracks(
+        row("c", 0, 0, "ego", y=-10.0),
+        row("c", 1, 0, "ego", y=-10.0),
+        row("c", 0, 7, "agent", x=agent_x[0]),
+        row("c", 1, 7, "agent", x=agent_x[1]),
+    )
     lt = lights(("c", 0, 1, 5.0, 1.0, state, 0.0), ("c", 1, 1, 5.0, 1.0, state, 0.0))
     return compute_stats(t, lt).safety["red_light_violations"]
 

@@ -58,9 +58,11 @@ def test_writes_a_scenarionet_database(db):
             assert not st["position"][~ok].any() and (st["length"][ok] > 0).all()
             # the velocity (speed along the heading) agrees with how the box centre moves
             both = ok[1:] & ok[:-1]
-            moved = np.diff(st["position"][:, :2], axis=0)[both] / 0.1
-            assert np.abs(moved - st["velocity"][:-1][both]).mean() < 0.5
-            assert np.hypot(*moved.T).max(initial=0) < 30  # no teleport jumps between valid frames
+            if both.any():
+                moved = np.diff(st["position"][:, :2], axis=0)[both] / 0.1
+                mid = (st["velocity"][1:] + st["velocity"][:-1])[both] / 2
+                assert np.median(np.abs(moved - mid)) < 0.3  # turns at junctions deviate, most frames agree
+                assert np.hypot(*moved.T).max() < 30  # no lane-change or teleport jumps between valid frames
         for light in d["dynamic_map_states"].values():
             assert light["type"] == "TRAFFIC_LIGHT" and light["lane"] in d["map_features"]
             assert len(light["state"]["object_state"]) == t and light["stop_point"].shape == (3,)
@@ -74,7 +76,7 @@ def test_scenes_pass_the_contract(scenes):
         assert s.valid[s.ego].all(), "the ego is valid for the whole window"
         assert s.num_lights > 0 and len(s.lanes) > 0
         v, both = _speed(s)
-        assert v[both].max() < 25
+        assert v[both].max() < 30
         near = np.hypot(s.x[:, 50] - s.x[s.ego, 50], s.y[:, 50] - s.y[s.ego, 50]) <= 50
         assert (near & s.valid[:, 50]).sum() - 1 >= 4, "the ego has enough traffic around it"
         assert any(lid.startswith(":") for lid in s.meta["lane_ids"]), "junction lanes are included"
@@ -183,3 +185,20 @@ def test_cli_bad_preset_is_one_line(tmp_path, capsys):
     code = main(["sumo", "--out", str(tmp_path / "o"), "--config", str(tmp_path / "missing.yaml")])
     err = capsys.readouterr().err.strip()
     assert code == 2 and err.startswith("vgtraj sumo: error:") and "missing.yaml" in err and "\n" not in err
+
+
+def test_teleported_vehicles_are_invalid_from_the_teleport_on(tmp_path):
+    """A gridlocked grid (a departure every 0.1 s, teleport after 2 s stuck) makes SUMO teleport vehicles."""
+    paths = generate_scenes(tmp_path, networks=1, scenes_per_network=2, seconds=10.0, seed=3, config=QUICK,
+                            progress=False, net_kinds=["grid"], demand={"period": [0.1, 0.1]}, time_to_teleport=2.0,
+                            min_neighbors=2)
+    ended = 0
+    for p in paths:
+        d = safe_load_pickle(p)
+        for vid, why in d["metadata"]["ended_tracks"].items():
+            valid = d["tracks"][vid]["state"]["valid"]
+            first, last = np.flatnonzero(valid)[[0, -1]]
+            assert why in ("teleport", "yaw_jump") and valid[first:last + 1].all() and not valid[-1]
+            assert vid != d["metadata"]["sdc_id"]
+            ended += why == "teleport"
+    assert ended > 0

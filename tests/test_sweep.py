@@ -9,8 +9,14 @@ import pytest
 import yaml
 
 from vgtraj.errors import InputError
-from vgtraj.metrics.sweep import (expand_trials, load_sweep, parse_trial_args, run_sweep, trial_command,
-                                  trial_steps)
+from vgtraj.metrics.sweep import (
+    expand_trials,
+    load_sweep,
+    parse_trial_args,
+    run_sweep,
+    trial_command,
+    trial_steps,
+)
 
 SWEEP = Path(__file__).resolve().parents[1] / "sweeps" / "raster_scale.yaml"
 
@@ -39,9 +45,19 @@ def test_trial_command_is_what_a_wandb_agent_runs_and_parses_back():
 
 def test_random_search_draws_within_the_ranges_reproducibly(tmp_path):
     path = tmp_path / "r.yaml"
-    path.write_text(yaml.safe_dump({"method": "random", "parameters": {
-        "ppm": {"min": 3.0, "max": 8.0}, "steps": {"min": 10, "max": 20}, "preset": {"values": ["a", "b"]},
-        "lr": {"distribution": "log_uniform_values", "min": 1e-4, "max": 1e-2}}}))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "method": "random",
+                "parameters": {
+                    "ppm": {"min": 3.0, "max": 8.0},
+                    "steps": {"min": 10, "max": 20},
+                    "preset": {"values": ["a", "b"]},
+                    "lr": {"distribution": "log_uniform_values", "min": 1e-4, "max": 1e-2},
+                },
+            }
+        )
+    )
     sweep = load_sweep(path)
     trials = expand_trials(sweep, max_trials=6, seed=1)
     assert len(trials) == 6 and trials == expand_trials(sweep, max_trials=6, seed=1)
@@ -69,7 +85,8 @@ def test_dry_run_lists_trials_and_runs_nothing(tmp_path, capsys):
 
 def test_local_runner_runs_trials_offline_in_one_group_and_compares_them(tmp_path):
     program = tmp_path / "trial.py"
-    program.write_text(textwrap.dedent("""
+    program.write_text(
+        textwrap.dedent("""
         import json, os, sys
         from pathlib import Path
         args = dict(a[2:].split("=", 1) for a in sys.argv[1:])
@@ -80,10 +97,19 @@ def test_local_runner_runs_trials_offline_in_one_group_and_compares_them(tmp_pat
                    "env": [os.environ["WANDB_MODE"], os.environ["WANDB_RUN_GROUP"]]}
         (out / "metrics.json").write_text(json.dumps(metrics))
         sys.exit(3 if ppm == 6 else 0)
-    """))
+    """)
+    )
     path = tmp_path / "local.yaml"
-    path.write_text(yaml.safe_dump({"name": "t", "method": "grid", "command": ["${interpreter}", str(program), "${args}"],
-                                    "parameters": {"ppm": {"values": [4, 5, 6]}, "fixed": {"value": "x"}}}))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "name": "t",
+                "method": "grid",
+                "command": ["${interpreter}", str(program), "${args}"],
+                "parameters": {"ppm": {"values": [4, 5, 6]}, "fixed": {"value": "x"}},
+            }
+        )
+    )
     rows = run_sweep(path, out=tmp_path / "out")
     assert [r["status"] for r in rows] == ["ok", "ok", "failed (exit 3)"]
     env = json.loads((tmp_path / "out" / "00-4" / "eval" / "metrics.json").read_text())["env"]

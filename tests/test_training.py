@@ -63,3 +63,46 @@ def test_resume_repeats_the_uninterrupted_run_exactly(run, tmp_path):
     for sa, sb in zip(a["optimizer_states"], b["optimizer_states"]):
         for pa, pb in zip(sa["state"].values(), sb["state"].values()):
             assert torch.equal(pa["exp_avg"], pb["exp_avg"])
+
+
+class FeatureNet(torch.nn.Module):
+    """Stands in for the I3D file's *weights* only: the callback loads it through the real TorchScript path."""
+
+    def forward(self, x: torch.Tensor, rescale: bool = True, resize: bool = True, return_features: bool = True):
+        x = x.float() / 255.0
+        return torch.stack([x.mean(dim=(1, 2, 3, 4)), x.std(dim=(1, 2, 3, 4)), x[:, 0].mean(dim=(1, 2, 3)),
+                            x[:, :, 1:].sub(x[:, :, :-1]).abs().mean(dim=(1, 2, 3, 4))], dim=1)
+
+
+class Recorder:
+    def __init__(self):
+        self.logged = []
+
+    def log_metrics(self, metrics, step):
+        self.logged.append((step, metrics))
+
+
+def test_fvd_callback_logs_fvd_with_weights_and_warns_once_without(run, tmp_path, caplog):
+    from types import SimpleNamespace
+
+    from vgtraj.training.callbacks import FVDCallback
+    from vgtraj.training.module import VideoGAN
+
+    model = VideoGAN.load_from_checkpoint(run / "checkpoints" / "last.ckpt", map_location="cpu")
+    recorder = Recorder()
+    trainer = SimpleNamespace(global_step=10, is_global_zero=True, loggers=[recorder], default_root_dir=str(tmp_path),
+                              datamodule=SimpleNamespace(shard_paths=[str(p) for p in (run.parent / "shards").glob("*.tar")]))
+    missing = FVDCallback(i3d_path=str(tmp_path / "i3d_torchscript.pt"), every=5, num_clips=4, lengths=[8])
+    with caplog.at_level("WARNING"):
+        missing.on_train_batch_end(trainer, model, None, None, 0)
+        missing.on_train_batch_end(trainer, model, None, None, 0)
+    assert sum("FVD disabled" in r.message for r in caplog.records) == 1 and not recorder.logged
+
+    weights = tmp_path / "features.pt"
+    torch.jit.script(FeatureNet()).save(str(weights))
+    callback = FVDCallback(i3d_path=str(weights), every=5, num_clips=6, lengths=[8, 40], batch=3)
+    callback.on_train_batch_end(trainer, model, None, None, 0)
+    (step, metrics), = recorder.logged
+    assert step == 10 and set(metrics) == {"fvd/fvd8"}  # no real clip has 40 frames: that length is skipped
+    assert metrics["fvd/fvd8"] > 0
+    assert len(list((tmp_path / "fvd_cache").glob("real-*.npz"))) == 1  # real statistics cached

@@ -6,6 +6,8 @@ seconds: 15.0               # length of one scene (s)
 seed: 0                     # master seed: same seed -> byte-identical scenes
 step_length: 0.1            # SUMO step (s) = the scene's dt
 warmup: 200.0               # simulated before the first scene so the network is full (s)
+warmup_step: 1.0            # the warm-up runs at this coarse step, 10x cheaper (set 0.1 to disable)
+settle: 5.0                 # s at step_length after the warm-up, before the first window
 net_kinds: [grid, spider, random, perturbed_grid]   # one is drawn per network from the seed
 net:                        # netgenerate; [lo, hi] ranges are drawn uniformly per network
   grid_number: [3, 5]       # junctions per side
@@ -44,3 +46,4 @@ map_radius: 150.0           # m; lanes and signals this close to the ego's path 
 lane_spacing: 1.0           # m between resampled lane centre-line points
 time_to_teleport: 120.0     # s a jammed vehicle waits before SUMO teleports it (then marked invalid)
 lanechange_duration: 2.0    # s a lane change takes (SUMO's default 0 jumps a whole lane in one step)
+max_yaw_rate: 120.0         # deg/s; a faster heading swing (SUMO artefact on sharp junction lanes) ends the track

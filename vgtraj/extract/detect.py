@@ -5,9 +5,9 @@ between frames, so masks, morphology and connected components never leak across 
 
 1. RGB -> HSV. A mask per signal colour (hue within ``light_hue_tol`` of the palette's red / yellow /
    green, saturated and bright) -> light discs with their state.
-2. Every light pixel (and a one-pixel rim, for blended edges) is replaced by the colour of the nearest
-   pixel outside the lights (a nearest-neighbour fill from a Euclidean distance transform), so a vehicle
-   under a light is whole again before the agent pass.
+2. Every light pixel (and a one-pixel rim) is given back to what the disc hides: the nearest visible
+   colour, or the colour of an object whose visible pixels' convex hull covers it, so a vehicle under
+   a light is whole again before the agent pass.
 3. Separate masks for the ego (dark) and for the other agents (saturated, not a signal hue, which keeps
    grey lanes and the white background out); morphological opening on every mask.
 4. Blobs -> centre, size and orientation from second moments of the pixel set in ego-frame metres
@@ -18,7 +18,7 @@ between frames, so masks, morphology and connected components never leak across 
 5. Touching agents of different colours are split by colour: a blob whose colour spread is large is
    re-segmented by nearest agent colour (``meta["agent_colors"]`` when present, else k-means).
 6. Categories: ``ego`` (dark blob at the image centre), ``agent``, ``light`` (with state) and ``unknown``
-   (area outside the category's range, or failed shape test). Blobs cut by the border keep their
+   (area outside the category's range, failed shape test, or an agent blob that is not one flat colour). Blobs cut by the border keep their
    category but skip the tests that a cut shape cannot pass (``touches_border`` marks them).
 
 Pixels -> ego-frame metres follow the clip contract (``vgtraj.shards.clip``): x forward, y left.
@@ -58,16 +58,20 @@ class DetectConfig:
     dark_max_val: int = 70  # 0..255; the ego is black
     open_px: int = 2  # opening kernel (px); 2 keeps 0.5-m pedestrians at 5 px/m
     min_blob_px: int = 3  # smaller blobs are noise (counted, not reported)
-    agent_area_m2: tuple[float, float] = (0.12, 60.0)
+    agent_area_m2: tuple[float, float] = (0.15, 60.0)
     ego_area_m2: tuple[float, float] = (1.5, 60.0)
     light_area_rel: tuple[float, float] = (0.6, 1.5)  # x the disc area pi*(d/2)^2
     light_diameter_m: float = 2.0
     min_rectangularity: float = 0.65
+    min_rectangularity_cut: float = 0.5  # a box cut by the border is still a convex polygon
+    light_border_min_rel: float = 0.25  # a disc cut by the border: at least this share of it visible
     min_circularity: float = 0.8
     shape_test_min_px: int = 12  # below this, pixelisation decides the shape: tests are skipped
     ego_max_offset_m: float = 1.5
     split_color_std: float = 14.0  # RGB std (0..255) above which a blob holds several colours
     split_min_sep: float = 25.0  # k-means centres closer than this are one colour
+    max_color_std: float = 24.0  # an agent is one flat colour (RGB std); noise blobs are not
+    max_color_std_small: float = 12.0  # stricter for blobs too small for the shape test
     default_ppm: float = 5.0
     palette: dict = field(default_factory=dict)  # overrides meta["palette"] when given
 
@@ -167,24 +171,43 @@ def _open(mask: np.ndarray, px: int) -> np.ndarray:
     return m
 
 
-def _fill_lights(rgb: np.ndarray, cls: np.ndarray, boxes, sig_hsv, config) -> tuple[np.ndarray, np.ndarray]:
-    """Replace light pixels (+1-px rim) by the nearest non-light pixel's colour, one light box at a time.
+def _fill_lights(rgb, cls, boxes, hp: int, h: int, sig_hsv, config) -> tuple[np.ndarray, np.ndarray]:
+    """Give the pixels under each light disc (+1-px rim) back to what the disc hides.
 
-    ``boxes`` are the light blobs' (r0, r1, c0, c1) arrays. Returns the filled image and its
-    re-classified pixel classes (no light class left: specks outside any blob become background).
+    First every hidden pixel takes the colour of the nearest visible one (Euclidean distance
+    transform); then, for each object colour seen around the disc (the ego's black, each agent
+    colour), hidden pixels inside the convex hull of that colour's visible pixels take it, so a vehicle
+    passing under a disc is one box again rather than two halves around a white gap. ``boxes`` are the
+    light blobs' (r0, r1, c0, c1). Returns the filled image and its re-classified pixel classes.
     """
     out, out_cls = rgb.copy(), cls.copy()
     kernel = np.ones((3, 3), np.uint8)
-    for r0, r1, c0, c1 in zip(*boxes):
-        r0, r1 = max(r0 - 3, 0), min(r1 + 3, rgb.shape[0])
-        c0, c1 = max(c0 - 3, 0), min(c1 + 3, rgb.shape[1])
+    margin = 4
+    frame_top = (boxes[0] // hp) * hp
+    top, bottom = np.maximum(boxes[0] - margin, frame_top), np.minimum(boxes[1] + margin, frame_top + h)
+    left, right = np.maximum(boxes[2] - margin, 0), np.minimum(boxes[3] + margin, rgb.shape[1])
+    # only lights with an agent or the ego around them need their colours reconstructed
+    objects = cv2.integral(((cls == C_AGENT) | (cls == C_DARK)).view(np.uint8))
+    near = objects[bottom, right] - objects[top, right] - objects[bottom, left] + objects[top, left] > 0
+    for r0, r1, c0, c1 in zip(top[near], bottom[near], left[near], right[near]):
         crop_cls = out_cls[r0:r1, c0:c1]
-        sub = cv2.dilate(((crop_cls >= C_RED) & (crop_cls <= C_GREEN)).astype(np.uint8), kernel).astype(bool)
-        if sub.all() or not sub.any():
+        hidden = cv2.dilate(((crop_cls >= C_RED) & (crop_cls <= C_GREEN)).astype(np.uint8), kernel).astype(bool)
+        if hidden.all() or not hidden.any():
             continue
-        _, (ri, ci) = ndimage.distance_transform_edt(sub, return_indices=True)
         crop = out[r0:r1, c0:c1]
-        crop[sub] = crop[ri[sub], ci[sub]]
+        seen_cls = np.where(hidden, C_NONE, crop_cls)
+        _, (ri, ci) = ndimage.distance_transform_edt(hidden, return_indices=True)
+        crop[hidden] = crop[ri[hidden], ci[hidden]]
+        packed = (crop[..., 0].astype(np.int32) << 16) | (crop[..., 1].astype(np.int32) << 8) | crop[..., 2]
+        objects_seen = (seen_cls == C_AGENT) | (seen_cls == C_DARK)
+        for colour in np.unique(packed[objects_seen]):
+            pts = np.argwhere(objects_seen & (packed == colour))
+            if len(pts) < 3:
+                continue
+            hull = np.zeros(hidden.shape, np.uint8)
+            cv2.fillConvexPoly(hull, cv2.convexHull(pts[:, ::-1].astype(np.int32)), 1)
+            inside = hidden & hull.astype(bool)
+            crop[inside] = ((colour >> 16) & 255, (colour >> 8) & 255, colour & 255)
         out_cls[r0:r1, c0:c1] = _classify(crop, sig_hsv, config)
     out_cls[(out_cls >= C_RED) & (out_cls <= C_GREEN)] = C_NONE
     return out, out_cls
@@ -275,6 +298,7 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
 
     Columns: frame, category (index into CATEGORIES), x, y, heading (rad, ego frame, mod pi), length,
     width, area (m^2), color (uint8 [n,3] RGB as drawn), rectangularity, circularity, touches_border,
+    occluded (an agent or ego blob touching a light disc, so partly hidden or reconstructed),
     light_state (LightState, 0 for non-lights); plus ``noise_blobs`` (blobs too small to report, a count)
     and ``num_frames``.
     """
@@ -302,7 +326,10 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
         votes = np.bincount(lab.ravel() * 4 + cls.ravel() * light.ravel(), minlength=4 * n).reshape(n, 4)
         st["state"] = votes[st["label"], 1:].argmax(1) + 1
         passes.append(("light", st))
-        filled, fcls = _fill_lights(tall, cls, st["bbox"], sig_hsv, config)
+        filled, fcls = _fill_lights(tall, cls, st["bbox"], hp, h, sig_hsv, config)
+        near_light = np.flatnonzero(cv2.dilate(light.view(np.uint8), np.ones((3, 3), np.uint8)))
+    else:
+        near_light = np.zeros(0, np.int64)
     for kind, c in (("ego", C_DARK), ("agent", C_AGENT)):
         n, lab = cv2.connectedComponents(_open(fcls == c, config.open_px), connectivity=8)
         if n > 1:
@@ -314,7 +341,7 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
     px_area = 1.0 / (geo.ppm_along * geo.ppm_across)
     disc = np.pi * (config.light_diameter_m / 2) ** 2
     out = {k: [] for k in ("frame", "category", "x", "y", "heading", "length", "width", "area", "color",
-                           "rectangularity", "circularity", "touches_border", "light_state")}
+                           "rectangularity", "circularity", "touches_border", "occluded", "light_state")}
     noise = 0
     for kind, st in passes:
         if kind != "light":
@@ -322,6 +349,11 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
             st = _blob_stats(lab, hp, geo, filled)
             if kind == "agent" and _split_by_color(lab, n, st, filled, agent_colors, config):
                 st = _blob_stats(lab, hp, geo, filled)
+            touched = np.zeros(int(lab.max()) + 1, bool)
+            touched[lab.ravel()[near_light]] = True
+            st["occluded"] = touched[st["label"]]
+        else:
+            st["occluded"] = np.zeros(st["label"].size, bool)
         keep = st["cnt"] >= config.min_blob_px
         noise += int(np.count_nonzero(~keep))
         if not keep.any():
@@ -338,19 +370,21 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
         small = cnt < config.shape_test_min_px
         if kind == "light":
             lo, hi = config.light_area_rel[0] * disc, config.light_area_rel[1] * disc
-            ok = (area <= hi) & (border | ((area >= lo) & (small | (circ >= config.min_circularity))))
+            ok = (area <= hi) & np.where(border, area >= config.light_border_min_rel * disc,
+                                         (area >= lo) & (small | (circ >= config.min_circularity)))
             cat = np.where(ok, LIGHT, UNKNOWN)
         elif kind == "ego":
             dist = np.hypot(st["x"], st["y"])
             cand = (dist <= config.ego_max_offset_m) & (area >= config.ego_area_m2[0]) & (area <= config.ego_area_m2[1])
             cat = np.full(cnt.size, UNKNOWN)
-            for f in np.unique(frame[cand]):  # one ego per frame: the candidate nearest the centre
-                sel = np.flatnonzero(cand & (frame == f))
-                cat[sel[np.argmin(dist[sel])]] = EGO
+            sel = np.flatnonzero(cand)
+            sel = sel[np.lexsort((dist[sel], frame[sel]))]  # one ego per frame: the candidate nearest the centre
+            cat[sel[np.r_[True, frame[sel][1:] != frame[sel][:-1]]] if sel.size else sel] = EGO
         else:
             lo, hi = config.agent_area_m2
-            ok = (area <= hi) & (area >= lo) & (small | border | (rect >= config.min_rectangularity))
-            cat = np.where(ok, AGENT, UNKNOWN)
+            shape = small | (rect >= np.where(border, config.min_rectangularity_cut, config.min_rectangularity))
+            flat = st["color_std"] <= np.where(small, config.max_color_std_small, config.max_color_std)
+            cat = np.where((area <= hi) & (area >= lo) & shape & flat, AGENT, UNKNOWN)
         out["frame"].append(frame)
         out["category"].append(cat)
         out["x"].append(st["x"])
@@ -363,8 +397,10 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
         out["rectangularity"].append(np.minimum(rect, 1.0))
         out["circularity"].append(np.minimum(circ, 1.0))
         out["touches_border"].append(border)
+        out["occluded"].append(st["occluded"])
         out["light_state"].append(np.where(cat == LIGHT, st["state"], 0) if kind == "light" else np.zeros(cat.size))
-    dtypes = dict(frame=np.int32, category=np.int8, color=np.uint8, touches_border=bool, light_state=np.int8)
+    dtypes = dict(frame=np.int32, category=np.int8, color=np.uint8, touches_border=bool, occluded=bool,
+                  light_state=np.int8)
     cols_out = {}
     for k, parts in out.items():
         dt = dtypes.get(k, np.float32)

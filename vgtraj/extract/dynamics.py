@@ -86,7 +86,9 @@ def relative_dynamics(frame, track_id, x, y, dt: float, config: DynamicsConfig |
     cfg = config or DynamicsConfig()
     frame = np.asarray(frame, np.int64)
     n = len(frame)
-    out = {k: np.full(n, np.nan) for k in ("rel_vx", "rel_vy", "rel_ax", "rel_ay")}
+    out = {k: np.full(n, np.nan) for k in ("rel_vx", "rel_vy", "rel_ax", "rel_ay", "rel_speed", "rel_accel")}
+    if not n:
+        return out
     order = np.lexsort((frame, track_id))
     tid = np.asarray(track_id)[order]
     cuts = np.flatnonzero(np.diff(tid)) + 1

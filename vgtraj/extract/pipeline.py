@@ -8,7 +8,7 @@ import numpy as np
 
 from vgtraj.extract.detect import CATEGORIES, EGO, LIGHT, DetectConfig, detect_clip
 from vgtraj.extract.dynamics import DynamicsConfig, ego_motion_from_lights, relative_dynamics
-from vgtraj.extract.track import TrackConfig, track
+from vgtraj.extract.track import TrackConfig, complete_occluded, track
 from vgtraj.shards.clip import Clip
 
 
@@ -41,6 +41,7 @@ def extract_clip(clip: Clip, config: ExtractConfig | None = None) -> ExtractResu
     det = detect_clip(clip.frames, meta, cfg.detect, where=f"clip {clip.key}")
     num_frames = det["num_frames"]
     ids = track(det, cfg.track)
+    complete_occluded(det, ids)
     dt = 1.0 / float(meta.get("fps") or 10.0)
     dyn = relative_dynamics(det["frame"], ids, det["x"], det["y"], dt, cfg.dynamics, reliable=~det["touches_border"])
     ego = det["category"] == EGO
@@ -54,7 +55,7 @@ def extract_clip(clip: Clip, config: ExtractConfig | None = None) -> ExtractResu
         "width": det["width"], "area": det["area"], "color_r": det["color"][:, 0],
         "color_g": det["color"][:, 1], "color_b": det["color"][:, 2],
         "rectangularity": det["rectangularity"], "circularity": det["circularity"],
-        "touches_border": det["touches_border"], **dyn,
+        "touches_border": det["touches_border"], "occluded": det["occluded"], **dyn,
     }
     li = np.flatnonzero(det["category"] == LIGHT)
     v, w = ego_motion_from_lights(det["frame"][li], det["x"][li], det["y"][li], dyn["rel_vx"][li],

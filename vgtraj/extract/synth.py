@@ -63,7 +63,8 @@ def render(boxes: list[Box], lights: list[Light] = (), num_frames: int | None = 
     ego = Box("ego", np.zeros(t), np.zeros(t), np.zeros(t), *ego_size, color=tuple(pal["ego"]))
     truth = {k: [] for k in ("agent_frame", "agent_id", "agent_type", "agent_is_ego", "agent_x", "agent_y",
                              "agent_heading", "agent_length", "agent_width", "agent_visible",
-                             "light_frame", "light_index", "light_x", "light_y", "light_state")}
+                             "light_frame", "light_index", "light_x", "light_y", "light_px_col", "light_px_row",
+                             "light_state")}
     scale = 1 << _SHIFT
     for f in range(t):
         img = frames[f]
@@ -93,7 +94,7 @@ def render(boxes: list[Box], lights: list[Light] = (), num_frames: int | None = 
             centre = (int(round((col - 0.5) * scale)), int(round((row - 0.5) * scale)))
             cv2.circle(img, centre, int(round(ppm * scale)), pal[SIGNALS[lt.state[f] - 1]], -1, cv2.LINE_8, _SHIFT)
             for k, v in (("light_frame", f), ("light_index", i), ("light_x", lx), ("light_y", ly),
-                         ("light_state", lt.state[f])):
+                         ("light_px_col", col), ("light_px_row", row), ("light_state", lt.state[f])):
                 truth[k].append(v)
     dtypes = dict(agent_frame=np.int32, agent_id=str, agent_type=np.int8, agent_is_ego=bool,
                   light_frame=np.int32, light_index=np.int32, light_state=np.int8)

@@ -16,6 +16,7 @@ color_r/g/b     uint8    mean RGB of the blob as drawn
 rectangularity  float32  area / principal-axis bounding box (1 for a rectangle)
 circularity     float32  area / (2 pi (l1 + l2)) from second moments (1 for a disc)
 touches_border  bool     blob reaches the frame edge (its box may be cut)
+occluded        bool     blob touches a light disc (hidden part reconstructed, see detect/track)
 rel_vx, rel_vy  float32  velocity relative to the ego, ego frame (m/s); NaN for single-frame tracks
 rel_ax, rel_ay  float32  acceleration relative to the ego (m/s^2); NaN for tracks under 3 frames
 rel_speed       float32  |rel_v| (m/s)
@@ -47,7 +48,7 @@ TRACK_COLUMNS = {
     "category": pa.string(), "x": pa.float32(), "y": pa.float32(), "heading": pa.float32(),
     "length": pa.float32(), "width": pa.float32(), "area": pa.float32(), "color_r": pa.uint8(),
     "color_g": pa.uint8(), "color_b": pa.uint8(), "rectangularity": pa.float32(),
-    "circularity": pa.float32(), "touches_border": pa.bool_(), "rel_vx": pa.float32(),
+    "circularity": pa.float32(), "touches_border": pa.bool_(), "occluded": pa.bool_(), "rel_vx": pa.float32(),
     "rel_vy": pa.float32(), "rel_ax": pa.float32(), "rel_ay": pa.float32(), "rel_speed": pa.float32(),
     "rel_accel": pa.float32(),
 }

@@ -108,3 +108,36 @@ def track(det: dict, config: TrackConfig | None = None) -> np.ndarray:
         count += new.size
         active = np.concatenate([active, k])
     return ids
+
+
+def complete_occluded(det: dict, ids: np.ndarray, min_rows: int = 3, tolerance_m: float = 0.3) -> None:
+    """Restore boxes whose end hides under a light disc, in place, from the track's own length.
+
+    A disc covering one end of a vehicle (a car waiting at a red light) leaves a shorter blob whose
+    centre is pulled away from the light. Where the same track was seen whole (not occluded, not cut
+    by the border) in at least ``min_rows`` frames, an occluded detection shorter than that length
+    is grown back towards the nearest light in its frame, and its centre moves by half the difference.
+    """
+    occ = det["occluded"] & (det["category"] != LIGHT)
+    if not occ.any():
+        return
+    whole = ~det["occluded"] & ~det["touches_border"]
+    lights = np.flatnonzero(det["category"] == LIGHT)
+    for tid in np.unique(ids[occ]):
+        rows = ids == tid
+        ref = det["length"][rows & whole]
+        if len(ref) < min_rows:
+            continue
+        length = float(np.median(ref))
+        for r in np.flatnonzero(rows & occ):
+            short = length - det["length"][r]
+            cand = lights[det["frame"][lights] == det["frame"][r]]
+            if short <= tolerance_m or not cand.size:
+                continue
+            c, s = np.cos(det["heading"][r]), np.sin(det["heading"][r])
+            near = cand[np.argmin(np.hypot(det["x"][cand] - det["x"][r], det["y"][cand] - det["y"][r]))]
+            side = np.sign((det["x"][near] - det["x"][r]) * c + (det["y"][near] - det["y"][r]) * s) or 1.0
+            det["x"][r] += side * short / 2 * c
+            det["y"][r] += side * short / 2 * s
+            det["area"][r] *= length / det["length"][r]
+            det["length"][r] = length

@@ -6,5 +6,13 @@ Only the light modules are imported here; ``fvd`` and ``roundtrip`` (torch, motm
 from vgtraj.metrics.divergence import binned_pdfs, compare, load_config, summary_table
 from vgtraj.metrics.scene_stats import FEATURES, SceneStats, StatsParams, compute_stats
 
-__all__ = ["FEATURES", "SceneStats", "StatsParams", "binned_pdfs", "compare", "compute_stats", "load_config",
-           "summary_table"]
+__all__ = [
+    "FEATURES",
+    "SceneStats",
+    "StatsParams",
+    "binned_pdfs",
+    "compare",
+    "compute_stats",
+    "load_config",
+    "summary_table",
+]

@@ -20,28 +20,46 @@ log = logging.getLogger(__name__)
 
 class SceneStatsEval(L.Callback):
     """Args:
-        real: real shards (files, folders, globs); default: the data module's ``shard_paths``.
-        every: evaluate every this many iterations (``trainer.global_step``); 0 disables.
-        num_clips: generated clips per evaluation (the paper compares 80 generated with 120 real).
-        seconds: length of each generated clip.
-        max_real_clips: cap on real clips read for the cached statistics.
-        config: evaluation config with the fixed bins (default ``conf/eval/default.yaml``).
-        seed: base seed of the generated clips (the same clips at every evaluation, so curves are smooth).
-        save_dir: where figures go (default ``<default_root_dir>/eval``).
+    real: real shards (files, folders, globs); default: the data module's ``shard_paths``.
+    every: evaluate every this many iterations (``trainer.global_step``); 0 disables.
+    num_clips: generated clips per evaluation (the paper compares 80 generated with 120 real).
+    seconds: length of each generated clip.
+    max_real_clips: cap on real clips read for the cached statistics.
+    config: evaluation config with the fixed bins (default ``conf/eval/default.yaml``).
+    seed: base seed of the generated clips (the same clips at every evaluation, so curves are smooth).
+    save_dir: where figures go (default ``<default_root_dir>/eval``).
     """
 
-    def __init__(self, real: str | list[str] | None = None, every: int = 2000, num_clips: int = 16,
-                 seconds: float = 15.0, max_real_clips: int = 120, config: str | None = None, seed: int = 777,
-                 save_dir: str | None = None):
+    def __init__(
+        self,
+        real: str | list[str] | None = None,
+        every: int = 2000,
+        num_clips: int = 16,
+        seconds: float = 15.0,
+        max_real_clips: int = 120,
+        config: str | None = None,
+        seed: int = 777,
+        save_dir: str | None = None,
+    ):
         self.real, self.every, self.num_clips, self.seconds = real, every, num_clips, seconds
-        self.max_real_clips, self.config_path, self.seed, self.save_dir = max_real_clips, config, seed, save_dir
+        self.max_real_clips, self.config_path, self.seed, self.save_dir = (
+            max_real_clips,
+            config,
+            seed,
+            save_dir,
+        )
         self._real = None
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
         step = trainer.global_step
         if self.every <= 0 or step == 0 or step % self.every or not trainer.is_global_zero:
             return
-        self.evaluate(trainer, pl_module)
+        from vgtraj.errors import VgtrajError
+
+        try:
+            self.evaluate(trainer, pl_module)
+        except VgtrajError as exc:  # e.g. nothing extractable yet: training goes on, the reason is logged
+            log.warning("iteration %d: scene-stats evaluation skipped: %s", step, exc)
 
     def _real_side(self, trainer, params):
         if self._real is None:
@@ -56,8 +74,13 @@ class SceneStatsEval(L.Callback):
                 raise ValueError("SceneStatsEval needs real= shards (the data module exposes no shard_paths)")
             clips = islice(iter_clips(specs), self.max_real_clips)
             tracks, lights, frames, _, skipped = extract_clips(clips, "real", 0, progress=False)
-            self._real = Side("real", compute_stats(tracks, lights, frames, params), [str(s) for s in specs],
-                              skipped=skipped, num_clips=len(frames))
+            self._real = Side(
+                "real",
+                compute_stats(tracks, lights, frames, params),
+                [str(s) for s in specs],
+                skipped=skipped,
+                num_clips=len(frames),
+            )
         return self._real
 
     def generated_clips(self, pl_module) -> list:
@@ -71,11 +94,19 @@ class SceneStatsEval(L.Callback):
         was_training = pl_module.G_ema.training
         clips = []
         for start in range(0, len(seeds), 8):
-            frames = synthesize(pl_module.G_ema, seeds[start:start + 8], num_frames, pl_module.device)
-            for i, (s, f) in enumerate(zip(seeds[start:start + 8], frames), start):
+            frames = synthesize(pl_module.G_ema, seeds[start : start + 8], num_frames, pl_module.device)
+            for i, (s, f) in enumerate(zip(seeds[start : start + 8], frames), start):
                 key = f"eval{i:04d}"
-                meta = clip_meta({"raster": raster}, key, num_frames, s, self.seed, i, "<training>",
-                                 {"iteration": int(pl_module.global_step)})
+                meta = clip_meta(
+                    {"raster": raster},
+                    key,
+                    num_frames,
+                    s,
+                    self.seed,
+                    i,
+                    "<training>",
+                    {"iteration": int(pl_module.global_step)},
+                )
                 clips.append(Clip(key=key, frames=f, meta=meta))
         pl_module.G_ema.train(was_training)
         return clips
@@ -92,16 +123,26 @@ class SceneStatsEval(L.Callback):
         config = load_config(self.config_path)
         params = StatsParams.from_config(config)
         real = self._real_side(trainer, params)
-        tracks, lights, frames, _, skipped = extract_clips(self.generated_clips(pl_module), "generated", 0,
-                                                           progress=False)
-        gen = Side("generated", compute_stats(tracks, lights, frames, params), ["G_ema"], skipped=skipped,
-                   num_clips=len(frames))
+        tracks, lights, frames, _, skipped = extract_clips(
+            self.generated_clips(pl_module), "generated", 0, progress=False
+        )
+        gen = Side(
+            "generated",
+            compute_stats(tracks, lights, frames, params),
+            ["G_ema"],
+            skipped=skipped,
+            num_clips=len(frames),
+        )
         result, pdfs = score(real, gen, config)
         step = trainer.global_step
         out = Path(self.save_dir or Path(trainer.default_root_dir) / "eval") / f"iter-{step:07d}"
         figures = eval_figures(pdfs, config, result, out)
-        scalars = {f"eval/{n}/{k}": f[k] for n, f in result["features"].items() for k in ("jsd", "w1")
-                   if f[k] is not None}
+        scalars = {
+            f"eval/{n}/{k}": f[k]
+            for n, f in result["features"].items()
+            for k in ("jsd", "w1")
+            if f[k] is not None
+        }
         scalars.update({"eval/mean_jsd": result["mean_jsd"]} if result["mean_jsd"] is not None else {})
         for logger in trainer.loggers:
             experiment = getattr(logger, "experiment", None)
@@ -113,6 +154,11 @@ class SceneStatsEval(L.Callback):
                 logger.log_metrics(scalars, step=step)
         for fig in figures.values():
             plt.close(fig["fig"])
-        log.info("iteration %d: scene-stats mean JSD %s (floor %s), figures in %s", step, result["mean_jsd"],
-                 result["mean_jsd_floor"], out)
+        log.info(
+            "iteration %d: scene-stats mean JSD %s (floor %s), figures in %s",
+            step,
+            result["mean_jsd"],
+            result["mean_jsd_floor"],
+            out,
+        )
         return result

@@ -80,16 +80,28 @@ def _quantiles(values, q) -> list[float]:
     return [float(v) for v in np.quantile(values, q)]
 
 
-def compare_feature(real: SceneStats, gen: SceneStats, name: str, config: dict,
-                    rng: np.random.Generator) -> dict:
+def compare_feature(
+    real: SceneStats, gen: SceneStats, name: str, config: dict, rng: np.random.Generator
+) -> dict:
     spec = config["features"][name]
     base = float(config.get("jsd_base", 2))
     reps = int(config.get("bootstrap", 200))
     q = [float(v) for v in config.get("interval", [0.05, 0.95])]
     r, g = real.samples[name], gen.samples[name]
-    out = {"n_real": int(len(r)), "n_generated": int(len(g)), "jsd": None, "w1": None, "ks": None,
-           "jsd_interval": None, "jsd_floor": None, "jsd_floor_interval": None, "w1_floor": None,
-           "w1_floor_interval": None, "above_floor": None, "reason": None}
+    out = {
+        "n_real": int(len(r)),
+        "n_generated": int(len(g)),
+        "jsd": None,
+        "w1": None,
+        "ks": None,
+        "jsd_interval": None,
+        "jsd_floor": None,
+        "jsd_floor_interval": None,
+        "w1_floor": None,
+        "w1_floor_interval": None,
+        "above_floor": None,
+        "reason": None,
+    }
     hr, rclip = _clip_histograms(real, name, spec)
     has_real = np.nonzero(hr.sum(1) > 0)[0]
     if len(has_real) >= 2 and reps > 0:
@@ -100,10 +112,18 @@ def compare_feature(real: SceneStats, gen: SceneStats, name: str, config: dict,
         a, rest = half[:, has_real] @ hr[has_real], (~half[:, has_real]) @ hr[has_real]
         floors = [jsd(x, y, base) for x, y in zip(a, rest)]
         order = np.argsort(r, kind="stable")
-        w1s = np.concatenate([_w1_weighted(r[order], w, 1.0 - w) for w in
-                              (half[k:k + 16, rclip[order]].astype(float) for k in range(0, reps, 16))])
-        out.update(jsd_floor=float(np.median(floors)), jsd_floor_interval=_quantiles(floors, q),
-                   w1_floor=float(np.median(w1s)), w1_floor_interval=_quantiles(w1s, q))
+        w1s = np.concatenate(
+            [
+                _w1_weighted(r[order], w, 1.0 - w)
+                for w in (half[k : k + 16, rclip[order]].astype(float) for k in range(0, reps, 16))
+            ]
+        )
+        out.update(
+            jsd_floor=float(np.median(floors)),
+            jsd_floor_interval=_quantiles(floors, q),
+            w1_floor=float(np.median(w1s)),
+            w1_floor_interval=_quantiles(w1s, q),
+        )
     else:
         out["reason"] = f"floor needs real samples in ≥ 2 clips, found {len(has_real)}"
     if not len(r) or not len(g):
@@ -160,19 +180,24 @@ def binned_pdfs(stats: SceneStats, config: dict) -> dict[str, dict]:
 
 def summary_table(result: dict, config: dict) -> str:
     """A markdown table of every feature: sample counts, JSD with interval, floor, W1, verdict."""
+
     def fmt(v, iv=None):
         if v is None:
             return "–"
         return f"{v:.3f}" + (f" [{iv[0]:.3f}, {iv[1]:.3f}]" if iv else "")
 
-    lines = ["| feature | n real | n gen | JSD | JSD floor | W1 | W1 floor | vs floor |",
-             "|---|---:|---:|---|---|---:|---:|---|"]
+    lines = [
+        "| feature | n real | n gen | JSD | JSD floor | W1 | W1 floor | vs floor |",
+        "|---|---:|---:|---|---|---:|---:|---|",
+    ]
     for name, f in result["features"].items():
         unit = config["features"][name].get("unit", "")
         verdict = "–" if f["above_floor"] is None else ("above" if f["above_floor"] else "within")
         if f["reason"] and f["jsd"] is None:
             verdict = f["reason"]
-        lines.append(f"| {name} | {f['n_real']} | {f['n_generated']} | {fmt(f['jsd'], f['jsd_interval'])} | "
-                     f"{fmt(f['jsd_floor'], f['jsd_floor_interval'])} | {fmt(f['w1'])} {unit} | "
-                     f"{fmt(f['w1_floor'])} | {verdict} |")
+        lines.append(
+            f"| {name} | {f['n_real']} | {f['n_generated']} | {fmt(f['jsd'], f['jsd_interval'])} | "
+            f"{fmt(f['jsd_floor'], f['jsd_floor_interval'])} | {fmt(f['w1'])} {unit} | "
+            f"{fmt(f['w1_floor'])} | {verdict} |"
+        )
     return "\n".join(lines)

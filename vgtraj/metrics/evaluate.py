@@ -77,7 +77,9 @@ def load_side(specs, label: str, params: StatsParams, num_previews: int = 8, pro
         stats = compute_stats(tracks, lights, None, params)
         return Side(label, stats, specs, num_clips=len(stats.clips))
     paths = expand_shards(specs)
-    tracks, lights, frames, previews, skipped = extract_clips(iter_clips(paths), label, num_previews, progress)
+    tracks, lights, frames, previews, skipped = extract_clips(
+        iter_clips(paths), label, num_previews, progress
+    )
     if not frames:
         raise VgtrajError(f"no {label} clip could be evaluated in {', '.join(specs)} ({skipped} skipped)")
     stats = compute_stats(tracks, lights, frames, params)
@@ -89,8 +91,10 @@ def generate_clips(ckpt: str, num: int, seconds: float | None, seed: int, out_di
     try:
         from vgtraj.training.generate import generate_shards
     except ModuleNotFoundError:
-        raise VgtrajError("--ckpt needs the training stage (vgtraj.training.generate), which is not "
-                          "installed in this checkout; pass --generated SHARDS instead") from None
+        raise VgtrajError(
+            "--ckpt needs the training stage (vgtraj.training.generate), which is not "
+            "installed in this checkout; pass --generated SHARDS instead"
+        ) from None
     if not Path(ckpt).is_file():
         raise VgtrajError(f"{ckpt}: no such checkpoint (train one with `vgtraj train` or pass --generated)")
     out_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -130,8 +134,9 @@ def wandb_payload(result: dict, pdfs: dict, figures: dict, prefix: str = "eval")
                 payload[f"{prefix}/safety/{side}/{key}"] = v
     for fig_name, fig in figures.items():
         payload[f"{prefix}/figures/{fig_name}"] = wandb.Image(fig["fig"])
-    payload[f"{prefix}/pdfs"] = wandb.Table(columns=["feature", "bin_lo", "bin_hi", "set", "density"],
-                                            data=pdf_rows(pdfs))
+    payload[f"{prefix}/pdfs"] = wandb.Table(
+        columns=["feature", "bin_lo", "bin_hi", "set", "density"], data=pdf_rows(pdfs)
+    )
     return {k: v for k, v in payload.items() if v is not None}
 
 
@@ -140,24 +145,40 @@ def score(real: Side, gen: Side, config: dict) -> tuple[dict, dict]:
     result = compare(real.stats, gen.stats, config)
     result["safety"] = {"real": real.stats.safety, "generated": gen.stats.safety}
     result["permanence"] = {"real": real.stats.permanence, "generated": gen.stats.permanence}
-    result["counts"] = {"real_clips": real.num_clips, "generated_clips": gen.num_clips,
-                        "real_frames": real.stats.num_frames, "generated_frames": gen.stats.num_frames,
-                        "real_skipped": real.skipped, "generated_skipped": gen.skipped}
+    result["counts"] = {
+        "real_clips": real.num_clips,
+        "generated_clips": gen.num_clips,
+        "real_frames": real.stats.num_frames,
+        "generated_frames": gen.stats.num_frames,
+        "real_skipped": real.skipped,
+        "generated_skipped": gen.skipped,
+    }
     pdfs = {"real": binned_pdfs(real.stats, config), "generated": binned_pdfs(gen.stats, config)}
     return result, pdfs
 
 
-def evaluate(real, out: str | Path, generated=None, ckpt: str | None = None, num: int = 16,
-             seconds: float | None = None, seed: int = 0, config_path: str | None = None,
-             wandb_mode: str | None = None, progress: bool = True, title: str | None = None,
-             wandb_group: str | None = None, wandb_run=None) -> dict:
+def evaluate(
+    real,
+    out: str | Path,
+    generated=None,
+    ckpt: str | None = None,
+    num: int = 16,
+    seconds: float | None = None,
+    seed: int = 0,
+    config_path: str | None = None,
+    wandb_mode: str | None = None,
+    progress: bool = True,
+    title: str | None = None,
+    wandb_group: str | None = None,
+    wandb_run=None,
+) -> dict:
     """Compare generated clips (shards, or ``num`` clips generated from ``ckpt``) with the real ones.
 
     Writes ``metrics.json``, ``summary.md``, ``static|dynamics|lights.{png,svg}`` and ``report.html``
     under ``out`` and logs to W&B (``wandb_run`` if given, else a run of its own; mode from
     ``wandb_mode``, else $WANDB_MODE, default offline). Returns the metrics object.
     """
-    from vgtraj.report.html import atomic_write, clips_gif, write_report
+    from vgtraj.report.html import atomic_write, write_report
     from vgtraj.report.plots import eval_figures
 
     if (generated is None) == (ckpt is None):
@@ -172,11 +193,16 @@ def evaluate(real, out: str | Path, generated=None, ckpt: str | None = None, num
     gen_side = load_side(generated, "generated", params, progress=progress)
 
     result, pdfs = score(real_side, gen_side, config)
-    result["inputs"] = {"real": real_side.sources, "generated": gen_side.sources, "ckpt": ckpt,
-                        "config": str(config_path or "conf/eval/default.yaml")}
+    result["inputs"] = {
+        "real": real_side.sources,
+        "generated": gen_side.sources,
+        "ckpt": ckpt,
+        "config": str(config_path or "conf/eval/default.yaml"),
+    }
     figures = eval_figures(pdfs, config, result, out)
-    previews = {label: _preview_gif(side.previews, clips_gif) for label, side in
-                (("real", real_side), ("generated", gen_side))}
+    previews = {
+        label: preview_gif(side.previews) for label, side in (("real", real_side), ("generated", gen_side))
+    }
     for label, gif in previews.items():
         if gif:
             (out / f"preview_{label}.gif").write_bytes(gif)
@@ -184,9 +210,15 @@ def evaluate(real, out: str | Path, generated=None, ckpt: str | None = None, num
     result["wandb"] = _log_run(result, pdfs, figures, out, wandb_mode, wandb_group, wandb_run)
     atomic_write(out / "metrics.json", json.dumps(result, indent=1, default=str))
     extra = {"Safety": result["safety"], "Object permanence": result["permanence"]}
-    write_report(out / "report.html", title=title or f"vgtraj eval: {', '.join(gen_side.sources)[:120]}",
-                 result=result, config=config, figures={k: v["png"] for k, v in figures.items()},
-                 previews=previews, extra=extra)
+    write_report(
+        out / "report.html",
+        title=title or f"vgtraj eval: {', '.join(gen_side.sources)[:120]}",
+        result=result,
+        config=config,
+        figures={k: v["png"] for k, v in figures.items()},
+        previews=previews,
+        extra=extra,
+    )
     import matplotlib.pyplot as plt
 
     for fig in figures.values():
@@ -194,22 +226,16 @@ def evaluate(real, out: str | Path, generated=None, ckpt: str | None = None, num
     return result
 
 
-def _preview_gif(clips, fallback) -> bytes:
-    """The rasterizer's preview writer when present (same look as `vgtraj preview`), else our own GIF."""
+def preview_gif(clips, max_frames: int = 100) -> bytes:
+    """The first ``max_frames`` of a few clips side by side, as `vgtraj preview` draws them (GIF bytes)."""
     if not clips:
         return b""
-    try:
-        from vgtraj.raster.preview import write_preview
-    except ImportError:
-        return fallback(clips)
+    from vgtraj.raster.preview import write_preview
+    from vgtraj.shards import Clip
+
+    short = [Clip(c.key, c.frames[:max_frames], c.meta) for c in clips]
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "preview.gif"
-        try:
-            write_preview(clips, path, 3)
-            return path.read_bytes()
-        except (TypeError, OSError, VgtrajError) as exc:  # an interface mismatch must not sink the report
-            log.warning("raster preview failed (%s); using the built-in GIF writer", exc)
-            return fallback(clips)
+        return write_preview(short, Path(tmp) / "preview.gif", scale=3, columns=len(short)).read_bytes()
 
 
 def _log_run(result, pdfs, figures, out: Path, mode, group, run) -> dict:
@@ -220,8 +246,15 @@ def _log_run(result, pdfs, figures, out: Path, mode, group, run) -> dict:
 
     own = run is None
     if own:
-        run = wandb.init(project=os.environ.get("WANDB_PROJECT", "vgtraj"), job_type="eval", mode=mode,
-                         dir=str(out), group=group, config={"inputs": result["inputs"]}, reinit="finish_previous")
+        run = wandb.init(
+            project=os.environ.get("WANDB_PROJECT", "vgtraj"),
+            job_type="eval",
+            mode=mode,
+            dir=str(out),
+            group=group,
+            config={"inputs": result["inputs"]},
+            reinit="finish_previous",
+        )
     run.log(wandb_payload(result, pdfs, figures))
     run.summary.update({"mean_jsd": result["mean_jsd"], "mean_jsd_floor": result["mean_jsd_floor"]})
     info = {"mode": mode, "run_id": run.id, "dir": str(getattr(run, "dir", out))}
@@ -232,3 +265,62 @@ def _log_run(result, pdfs, figures, out: Path, mode, group, run) -> dict:
 
 def print_summary(result: dict, config_path: str | None = None) -> None:
     print(summary_table(result, load_config(config_path)))
+
+
+def synthetic_tables(num_clips: int, frames: int, agents: int, seed: int = 0) -> tuple[dict, dict]:
+    """Random tracks/lights tables of a given size, for `vgtraj bench eval` (not for statistics)."""
+    rng = np.random.default_rng(seed)
+    n = num_clips * frames * (agents + 1)
+    clip = np.repeat([f"c{i:05d}" for i in range(num_clips)], frames * (agents + 1)).astype(object)
+    frame = np.tile(np.repeat(np.arange(frames), agents + 1), num_clips)
+    tid = np.tile(np.arange(agents + 1), num_clips * frames)
+    cat = np.where(tid == 0, "ego", np.where(tid == agents, "light", "agent")).astype(object)
+    tracks = {
+        "clip": clip,
+        "frame": frame,
+        "track_id": tid,
+        "category": cat,
+        "x": rng.uniform(-9, 9, n),
+        "y": rng.uniform(-5, 5, n),
+        "heading": rng.uniform(-1.5, 1.5, n),
+        "length": rng.uniform(3, 5, n),
+        "width": rng.uniform(1.6, 2.1, n),
+        "area": rng.uniform(3, 14, n),
+        "touches_border": rng.random(n) < 0.3,
+        "rel_speed": rng.gamma(2, 2, n),
+        "rel_accel": rng.normal(0, 1, n),
+    }
+    light = cat == "light"
+    lights = {k: tracks[k][light] for k in ("clip", "frame", "track_id", "x", "y")}
+    lights.update(state=rng.choice([1, 3], light.sum()), ego_speed=rng.uniform(0, 12, light.sum()))
+    return tracks, lights
+
+
+def bench_eval(num_clips: int = 120, frames: int = 150, agents: int = 3, runs: int = 5) -> dict:
+    """Median seconds of the statistics and of the divergences (floors included) on synthetic tables."""
+    import time
+
+    config = load_config()
+    real_t, real_l = synthetic_tables(num_clips, frames, agents, seed=0)
+    gen_t, gen_l = synthetic_tables(max(2, num_clips * 2 // 3), frames, agents, seed=1)
+    stats_s, compare_s = [], []
+    for _ in range(runs):
+        start = time.perf_counter()
+        real = compute_stats(real_t, real_l)
+        gen = compute_stats(gen_t, gen_l)
+        stats_s.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        compare(real, gen, config)
+        compare_s.append(time.perf_counter() - start)
+    rows = len(real_t["clip"]) + len(gen_t["clip"])
+    return {
+        "stats_s": float(np.median(stats_s)),
+        "compare_s": float(np.median(compare_s)),
+        "rows": rows,
+        "rows_per_s": rows / float(np.median(stats_s)),
+        "real_clips": num_clips,
+        "frames": frames,
+        "agents_per_frame": agents,
+        "bootstrap": int(config.get("bootstrap", 200)),
+        "runs": runs,
+    }

@@ -127,11 +127,14 @@ def box_corners(x, y, heading, length, width) -> np.ndarray:
     local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], np.float64)  # (along, across) signs
     dx = local[None, :, 0] * hl[:, None]
     dy = local[None, :, 1] * hw[:, None]
-    return np.stack([x[:, None] + c[:, None] * dx - s[:, None] * dy, y[:, None] + s[:, None] * dx + c[:, None] * dy], -1)
+    return np.stack(
+        [x[:, None] + c[:, None] * dx - s[:, None] * dy, y[:, None] + s[:, None] * dx + c[:, None] * dy], -1
+    )
 
 
 def box_gap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Edge-to-edge distance between paired convex quads a, b [P,4,2]; 0 where they overlap."""
+
     def separated(p, q):  # a separating axis among p's edge normals?
         edges = np.roll(p, -1, axis=1) - p
         normals = np.stack([-edges[..., 1], edges[..., 0]], -1)  # [P,4,2]
@@ -175,8 +178,9 @@ def _per_frame_min(frame_key, values, num_keys) -> np.ndarray:
     return out
 
 
-def compute_stats(tracks, lights=None, num_frames: dict | None = None,
-                  params: StatsParams | None = None) -> SceneStats:
+def compute_stats(
+    tracks, lights=None, num_frames: dict | None = None, params: StatsParams | None = None
+) -> SceneStats:
     """All distributions and summaries for one set of clips (see the module docstring)."""
     params = params or StatsParams()
     tracks, lights = as_columns(tracks), as_columns(lights)
@@ -196,8 +200,11 @@ def compute_stats(tracks, lights=None, num_frames: dict | None = None,
 
     def put(name, values, frame_key):
         samples[name] = np.asarray(values, np.float64)
-        sample_clips[name] = clip_keys[frame_clip[np.asarray(frame_key, np.int64)]] if len(values) else \
-            np.zeros(0, dtype=object)
+        sample_clips[name] = (
+            clip_keys[frame_clip[np.asarray(frame_key, np.int64)]]
+            if len(values)
+            else np.zeros(0, dtype=object)
+        )
 
     if _nrows(tracks):
         tracks = dict(tracks)
@@ -214,7 +221,9 @@ def compute_stats(tracks, lights=None, num_frames: dict | None = None,
 
     road = _take(tracks, np.isin(cat, ("ego", "agent"))) if len(cat) else {}
     if road:
-        finite = np.all([np.isfinite(road[c].astype(float)) for c in ("x", "y", "heading", "length", "width")], 0)
+        finite = np.all(
+            [np.isfinite(road[c].astype(float)) for c in ("x", "y", "heading", "length", "width")], 0
+        )
         road = _take(road, finite)
         order = np.argsort(road["_key"], kind="stable")
         road = _take(road, order)
@@ -255,7 +264,8 @@ def compute_stats(tracks, lights=None, num_frames: dict | None = None,
         "red_light_violations": _red_light_violations(road, lights, frame_keys, params.lane_half_width_m),
     }
     safety["red_light_violations_per_clip"] = (
-        safety["red_light_violations"] / len(clip_keys) if len(clip_keys) else None)
+        safety["red_light_violations"] / len(clip_keys) if len(clip_keys) else None
+    )
     permanence = _permanence(tracks, counts, params.split_gate_m)
     return SceneStats(samples, sample_clips, clip_keys, safety, permanence, total_frames)
 
@@ -291,7 +301,9 @@ def _red_light_violations(road: dict, lights: dict, frame_keys, half_width: floa
     red = lights["state"].astype(int) == RED
     if not red.any():
         return 0
-    light_at = {(k, t): n for n, (k, t) in enumerate(zip(lights["_key"].tolist(), lights["track_id"].tolist()))}
+    light_at = {
+        (k, t): n for n, (k, t) in enumerate(zip(lights["_key"].tolist(), lights["track_id"].tolist()))
+    }
     users = _rows_by(road["_key"])
     count = 0
     for n in np.nonzero(red)[0]:
@@ -316,8 +328,17 @@ def _red_light_violations(road: dict, lights: dict, frame_keys, half_width: floa
 
 def _permanence(tracks: dict, counts: dict[str, int], gate: float) -> dict:
     """Births and deaths away from the border, split into splits/merges and hallucinations/vanishings."""
-    out = {"tracks": 0, "born_away": 0, "died_away": 0, "splits": 0, "merges": 0,
-           "hallucinated": 0, "vanished": 0, "born_away_rate": None, "died_away_rate": None}
+    out = {
+        "tracks": 0,
+        "born_away": 0,
+        "died_away": 0,
+        "splits": 0,
+        "merges": 0,
+        "hallucinated": 0,
+        "vanished": 0,
+        "born_away_rate": None,
+        "died_away_rate": None,
+    }
     if not _nrows(tracks):
         return out
     ident = np.isin(tracks["category"], ("agent", "light"))

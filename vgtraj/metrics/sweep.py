@@ -38,10 +38,16 @@ def load_sweep(path) -> dict:
         sweep = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise InputError(path, f"cannot read the sweep file: {exc}") from None
-    if not isinstance(sweep, dict) or not isinstance(sweep.get("parameters"), dict) or not sweep["parameters"]:
+    if (
+        not isinstance(sweep, dict)
+        or not isinstance(sweep.get("parameters"), dict)
+        or not sweep["parameters"]
+    ):
         raise InputError(path, "a sweep file needs a non-empty 'parameters:' mapping")
     if sweep.get("method", "grid") not in ("grid", "random"):
-        raise InputError(path, f"method {sweep.get('method')!r} needs the W&B server; offline supports grid and random")
+        raise InputError(
+            path, f"method {sweep.get('method')!r} needs the W&B server; offline supports grid and random"
+        )
     return sweep
 
 
@@ -53,7 +59,9 @@ def _sample(name: str, spec: dict, rng: np.random.Generator):
         p = spec.get("probabilities")
         return spec["values"][rng.choice(len(spec["values"]), p=p)]
     lo, hi = spec.get("min"), spec.get("max")
-    dist = spec.get("distribution") or ("int_uniform" if isinstance(lo, int) and isinstance(hi, int) else "uniform")
+    dist = spec.get("distribution") or (
+        "int_uniform" if isinstance(lo, int) and isinstance(hi, int) else "uniform"
+    )
     if dist == "int_uniform":
         return int(rng.integers(lo, hi + 1))
     if dist == "uniform":
@@ -120,7 +128,9 @@ def _vgtraj() -> str:
 
 
 def varying(trials: list[dict]) -> list[str]:
-    return [k for k in trials[0] if len({json.dumps(t[k], default=str) for t in trials}) > 1] if trials else []
+    return (
+        [k for k in trials[0] if len({json.dumps(t[k], default=str) for t in trials}) > 1] if trials else []
+    )
 
 
 def trial_name(index: int, params: dict, keys: list[str]) -> str:
@@ -128,7 +138,9 @@ def trial_name(index: int, params: dict, keys: list[str]) -> str:
     return f"{index:02d}-{label}" if label else f"{index:02d}"
 
 
-def run_sweep(path, out=None, max_trials: int | None = None, dry_run: bool = False, seed: int = 0) -> list[dict]:
+def run_sweep(
+    path, out=None, max_trials: int | None = None, dry_run: bool = False, seed: int = 0
+) -> list[dict]:
     """Run every trial one after another (W&B offline, shared group); write the comparison."""
     sweep = load_sweep(path)
     trials = expand_trials(sweep, max_trials, seed)
@@ -146,14 +158,20 @@ def run_sweep(path, out=None, max_trials: int | None = None, dry_run: bool = Fal
             print("each trial runs:")
             for step in trial_steps(params, out / rows[0]["trial"]):
                 print("  " + shlex.join(step))
-            print(f"  then in-process: generate {params.get('num', 16)} clips from the last checkpoint, "
-                  "extract and eval against the trial's shards (W&B offline, group sweep-<name>)")
+            print(
+                f"  then in-process: generate {params.get('num', 16)} clips from the last checkpoint, "
+                "extract and eval against the trial's shards (W&B offline, group sweep-<name>)"
+            )
         return rows
     group = f"sweep-{name}"
     for row in tqdm(rows, desc=f"sweep {name}", unit="trial"):
         env = {k: v for k, v in os.environ.items() if k not in STRIP_ENV}
-        env.update(WANDB_MODE=env.get("WANDB_MODE") if env.get("WANDB_MODE") == "disabled" else "offline",
-                   WANDB_RUN_GROUP=group, VGTRAJ_TRIAL_DIR=row["dir"], VGTRAJ_TRIAL_NAME=row["trial"])
+        env.update(
+            WANDB_MODE=env.get("WANDB_MODE") if env.get("WANDB_MODE") == "disabled" else "offline",
+            WANDB_RUN_GROUP=group,
+            VGTRAJ_TRIAL_DIR=row["dir"],
+            VGTRAJ_TRIAL_NAME=row["trial"],
+        )
         rc = subprocess.run(row["command"], env=env).returncode
         row["status"] = "ok" if rc == 0 else f"failed (exit {rc})"
         row.update(_trial_scores(Path(row["dir"]) / "eval" / "metrics.json"))
@@ -179,7 +197,15 @@ def write_comparison(rows: list[dict], keys: list[str], out: Path) -> dict[str, 
     from vgtraj.report.plots import sweep_figure
 
     out.mkdir(parents=True, exist_ok=True)
-    cols = ["trial", *keys, "status", "mean_jsd", "mean_jsd_floor", "collision_rate", *(f"{f}_jsd" for f in FEATURES)]
+    cols = [
+        "trial",
+        *keys,
+        "status",
+        "mean_jsd",
+        "mean_jsd_floor",
+        "collision_rate",
+        *(f"{f}_jsd" for f in FEATURES),
+    ]
     table = [{c: r.get(c) for c in cols} for r in rows]
     csv_path, md_path = out / "sweep_results.csv", out / "sweep_results.md"
     with open(csv_path.with_suffix(".csv.tmp"), "w", newline="") as fh:
@@ -226,9 +252,26 @@ def trial_steps(params: dict, trial_dir: Path) -> list[list[str]]:
     vg = _vgtraj()
     shards, train = trial_dir / "shards", trial_dir / "train"
     return [
-        [vg, "rasterize", str(params["scenes"]), "--out", str(shards), "--config", str(params["raster_config"])],
-        [vg, "train", "--config", str(params.get("train_config", "conf/train/demo.yaml")), "--data.shards",
-         str(shards), "--trainer.default_root_dir", str(train), *shlex.split(str(params.get("train_args") or ""))],
+        [
+            vg,
+            "rasterize",
+            str(params["scenes"]),
+            "--out",
+            str(shards),
+            "--config",
+            str(params["raster_config"]),
+        ],
+        [
+            vg,
+            "train",
+            "--config",
+            str(params.get("train_config", "conf/train/demo.yaml")),
+            "--data.shards",
+            str(shards),
+            "--trainer.default_root_dir",
+            str(train),
+            *shlex.split(str(params.get("train_args") or "")),
+        ],
     ]
 
 
@@ -250,13 +293,26 @@ def run_trial(params: dict) -> dict:
         _check(subprocess.run(train, env=child_env), "train")
         done.touch()
     ckpt = _latest_checkpoint(trial_dir / "train")
-    run = wandb.init(project=os.environ.get("WANDB_PROJECT", "vgtraj"), job_type="sweep-trial", name=name,
-                     group=os.environ.get("WANDB_RUN_GROUP"), config=params, dir=str(trial_dir),
-                     mode=os.environ.get("WANDB_MODE", "offline"))
+    run = wandb.init(
+        project=os.environ.get("WANDB_PROJECT", "vgtraj"),
+        job_type="sweep-trial",
+        name=name,
+        group=os.environ.get("WANDB_RUN_GROUP"),
+        config=params,
+        dir=str(trial_dir),
+        mode=os.environ.get("WANDB_MODE", "offline"),
+    )
     try:
-        result = evaluate(trial_dir / "shards", trial_dir / "eval", ckpt=str(ckpt), num=int(params.get("num", 16)),
-                          seconds=params.get("seconds"), seed=int(params.get("seed", 0)), wandb_run=run,
-                          title=f"sweep trial {name}")
+        result = evaluate(
+            trial_dir / "shards",
+            trial_dir / "eval",
+            ckpt=str(ckpt),
+            num=int(params.get("num", 16)),
+            seconds=params.get("seconds"),
+            seed=int(params.get("seed", 0)),
+            wandb_run=run,
+            title=f"sweep trial {name}",
+        )
     finally:
         run.finish()
     print(f"trial {name}: mean JSD {result['mean_jsd']} (floor {result['mean_jsd_floor']})")
@@ -265,11 +321,15 @@ def run_trial(params: dict) -> dict:
 
 def _check(proc: subprocess.CompletedProcess, step: str) -> None:
     if proc.returncode != 0:
-        raise VgtrajError(f"sweep trial step '{step}' failed with exit code {proc.returncode} (see its output above)")
+        raise VgtrajError(
+            f"sweep trial step '{step}' failed with exit code {proc.returncode} (see its output above)"
+        )
 
 
 def _latest_checkpoint(train_dir: Path) -> Path:
-    last = sorted(train_dir.rglob("last.ckpt")) or sorted(train_dir.rglob("*.ckpt"), key=lambda p: p.stat().st_mtime)
+    last = sorted(train_dir.rglob("last.ckpt")) or sorted(
+        train_dir.rglob("*.ckpt"), key=lambda p: p.stat().st_mtime
+    )
     if not last:
         raise VgtrajError(f"training wrote no checkpoint under {train_dir}")
     return last[-1]

@@ -135,6 +135,7 @@ def _plan_file(task) -> tuple[list, dict]:
 def _run(tasks: list, workers: int, progress: bool, total: int) -> None:
     from tqdm import tqdm
 
+    _cursor.clear()  # in-process runs: never continue an iterator from an earlier build
     with tqdm(total=total, desc="rasterize", unit="clip", disable=not progress or not tasks) as bar:
         for done in _imap(_build_shard, tasks, workers):
             bar.update(done)

@@ -28,7 +28,7 @@ import numpy as np
 from vgtraj.raster.colors import agent_colors
 from vgtraj.raster.config import RasterConfig
 from vgtraj.raster.resample import ego_track, resample, wrap_angle
-from vgtraj.raster.spans import disc_spans, quad_spans, span_pixels
+from vgtraj.raster.spans import disc_spans, paint_spans, quad_spans
 from vgtraj.scenario import Scenario
 from vgtraj.shards.clip import Clip
 
@@ -168,14 +168,12 @@ class SceneRenderer:
         frame_base = np.arange(t, dtype=np.int64) * (h * w)
         # pairs are sorted by frame with the ego last, and numpy writes repeated indices in order,
         # so later boxes (and the ego) win where boxes overlap
-        shape, rows, first, last = quad_spans(agents["col"], agents["row"], h, w)
-        owner, pixels = span_pixels(shape, rows, first, last, w, frame_base[agents["frame"]])
-        flat[pixels] = label_of[agents["index"][owner]]
+        paint_spans(flat, quad_spans(agents["col"], agents["row"], h, w), w, frame_base[agents["frame"]],
+                    label_of[agents["index"]].astype(labels.dtype))
         lights = self._lights(frames)
         radius = cfg.light_diameter_m / 2 * min(cfg.ppm_along, cfg.ppm_across)
-        shape, rows, first, last = disc_spans(lights["px_col"], lights["px_row"], radius, h, w)
-        owner, pixels = span_pixels(shape, rows, first, last, w, frame_base[lights["frame"]])
-        flat[pixels] = np.array([0, RED, YELLOW, GREEN])[lights["state"][owner]]
+        paint_spans(flat, disc_spans(lights["px_col"], lights["px_row"], radius, h, w), w,
+                    frame_base[lights["frame"]], np.array([0, RED, YELLOW, GREEN], labels.dtype)[lights["state"]])
         rgb = _apply_palette(labels, lut).reshape(t, h, w, 3)
         ids = sc.agent_ids
         meta = {
@@ -350,8 +348,10 @@ def _visible_fraction(col: np.ndarray, row: np.ndarray, w: int, h: int) -> np.nd
         cross = poly + (other - poly) * t[..., None]
         pts = np.stack([poly, cross], 2).reshape(len(part), 2 * m, 2)
         keep = np.stack([used & cur_in, used & (cur_in != nxt_in)], 2).reshape(len(part), 2 * m)
-        order = np.argsort(~keep, axis=1, kind="stable")[:, :8]
-        poly = np.take_along_axis(pts, order[..., None], 1)
+        slot_of = np.cumsum(keep, 1) - 1  # compact the kept vertices to the front (at most 8 survive)
+        poly = np.zeros((len(part), 8, 2))
+        r, c = np.nonzero(keep)
+        poly[r, slot_of[r, c]] = pts[r, c]
         count = keep.sum(1)
     with np.errstate(divide="ignore", invalid="ignore"):
         frac = np.where(full_area > 0, _shoelace(poly, count) / full_area, 0.0)
@@ -369,10 +369,11 @@ def _shoelace(poly: np.ndarray, count: np.ndarray) -> np.ndarray:
 
 
 def _apply_palette(labels: np.ndarray, lut: np.ndarray) -> np.ndarray:
-    """Tall label image [T*H, W] -> RGB [T*H, W, 3]; cv2.LUT is several times faster than numpy indexing."""
+    """Tall label image [T*H, W] -> RGB [T*H, W, 3]. ``applyColorMap`` with a user table is a plain palette
+    lookup, ~3x faster than merge + LUT and ~10x faster than numpy fancy indexing."""
     if labels.dtype != np.uint8:
         return np.take(lut, labels, axis=0)
-    return cv2.LUT(cv2.merge([labels, labels, labels]), lut[:256].reshape(256, 1, 3))
+    return cv2.applyColorMap(labels, lut[:256].reshape(256, 1, 3))
 
 
 def _safe_key(text: str) -> str:

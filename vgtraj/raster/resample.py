@@ -19,10 +19,11 @@ def wrap_angle(a):
 
 
 def resample(scenario: Scenario, fps: float) -> Scenario:
-    """Return ``scenario`` at ``1/fps`` seconds per frame (itself when it already is)."""
-    if abs(scenario.dt * fps - 1.0) < 1e-6:
+    """Return ``scenario`` at ``1/fps`` seconds per frame (itself when it already is, to within 0.1 %:
+    timestamps read from files are rarely exact, e.g. dt = 0.09999 s)."""
+    if abs(scenario.dt * fps - 1.0) < 1e-3:
         return scenario
-    n_new = int(np.floor((scenario.num_frames - 1) * scenario.dt * fps + 1e-9)) + 1
+    n_new = int(np.floor((scenario.num_frames - 1) * scenario.dt * fps + 1e-6)) + 1
     if n_new < 1:
         raise VgtrajError(f"scenario {scenario.id}: too short to resample to {fps} fps")
     pos = np.arange(n_new) / fps / scenario.dt  # fractional source frame of each new frame

@@ -4,13 +4,9 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import json
 import os
 from pathlib import Path
-
-import numpy as np
-from PIL import Image
 
 STYLE = """
 body{font-family:system-ui,sans-serif;margin:24px;color:#222;max-width:1400px}
@@ -26,33 +22,6 @@ def data_uri(data: bytes, mime: str) -> str:
     return f"data:{mime};base64," + base64.b64encode(data).decode("ascii")
 
 
-def clips_gif(clips, scale: int = 3, max_clips: int = 8, max_frames: int = 150) -> bytes:
-    """Animated GIF of up to ``max_clips`` clips side by side (nearest-neighbour upscaled)."""
-    clips = [c for c in clips if c.frames.size][:max_clips]
-    if not clips:
-        return b""
-    t = min(max_frames, min(c.num_frames for c in clips))
-    h = max(c.height for c in clips)
-    gap = 2
-    tiles = []
-    for c in clips:
-        f = np.full((t, h, c.width, 3), 255, np.uint8)
-        f[:, : c.height] = c.frames[:t]
-        tiles.append(f)
-        tiles.append(np.full((t, h, gap, 3), 128, np.uint8))
-    strip = np.concatenate(tiles[:-1], axis=2)
-    fps = float(clips[0].meta.get("fps", 10) or 10)
-    # one palette for all frames (flat raster colours fit in 255), quantized at native size, then upscaled
-    palette = Image.fromarray(strip[:: max(1, t // 8)].reshape(-1, strip.shape[2], 3)).quantize(
-        colors=255, method=Image.Quantize.MEDIANCUT)
-    size = (strip.shape[2] * scale, strip.shape[1] * scale)
-    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE).resize(size, Image.NEAREST)
-              for f in strip]
-    buf = io.BytesIO()
-    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
-    return buf.getvalue()
-
-
 def _fmt(v, digits=3) -> str:
     if v is None:
         return "–"
@@ -66,8 +35,10 @@ def _interval(v, iv) -> str:
 
 
 def metrics_table(result: dict, config: dict) -> str:
-    head = ("<tr><th>feature</th><th>n real</th><th>n generated</th><th>JSD [interval]</th>"
-            "<th>JSD floor [interval]</th><th>W1</th><th>W1 floor</th><th>KS</th><th>vs floor</th></tr>")
+    head = (
+        "<tr><th>feature</th><th>n real</th><th>n generated</th><th>JSD [interval]</th>"
+        "<th>JSD floor [interval]</th><th>W1</th><th>W1 floor</th><th>KS</th><th>vs floor</th></tr>"
+    )
     rows = []
     for name, f in result["features"].items():
         unit = html.escape(config["features"][name].get("unit", ""))
@@ -82,7 +53,8 @@ def metrics_table(result: dict, config: dict) -> str:
             f"<td>{_interval(f['jsd'], f['jsd_interval'])}</td>"
             f"<td>{_interval(f['jsd_floor'], f['jsd_floor_interval'])}</td>"
             f"<td>{_fmt(f['w1'])} {unit}</td><td>{_fmt(f['w1_floor'])} {unit}</td><td>{_fmt(f['ks'])}</td>"
-            f"<td>{verdict}</td></tr>")
+            f"<td>{verdict}</td></tr>"
+        )
     return f"<table id='metrics'>{head}{''.join(rows)}</table>"
 
 
@@ -90,39 +62,64 @@ def dict_table(rows: dict[str, dict], table_id: str) -> str:
     """Keys as rows, the union of the inner keys as columns (e.g. real / generated safety)."""
     cols = sorted({k for d in rows.values() for k in d})
     head = "<tr><th></th>" + "".join(f"<th>{html.escape(c)}</th>" for c in cols) + "</tr>"
-    body = "".join("<tr><td>" + html.escape(name) + "</td>" + "".join(f"<td>{_fmt(d.get(c))}</td>" for c in cols)
-                   + "</tr>" for name, d in rows.items())
+    body = "".join(
+        "<tr><td>"
+        + html.escape(name)
+        + "</td>"
+        + "".join(f"<td>{_fmt(d.get(c))}</td>" for c in cols)
+        + "</tr>"
+        for name, d in rows.items()
+    )
     return f"<table id='{table_id}'>{head}{body}</table>"
 
 
-def write_report(path: Path, *, title: str, result: dict, config: dict, figures: dict[str, Path],
-                 previews: dict[str, bytes], extra: dict | None = None) -> Path:
+def write_report(
+    path: Path,
+    *,
+    title: str,
+    result: dict,
+    config: dict,
+    figures: dict[str, Path],
+    previews: dict[str, bytes],
+    extra: dict | None = None,
+) -> Path:
     """Write report.html atomically. ``figures``: name -> PNG path; ``previews``: label -> GIF bytes."""
     path = Path(path)
-    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
-             f"<style>{STYLE}</style></head><body><h1>{html.escape(title)}</h1>"]
+    parts = [
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
+        f"<style>{STYLE}</style></head><body><h1>{html.escape(title)}</h1>",
+    ]
     mean, floor = result.get("mean_jsd"), result.get("mean_jsd_floor")
-    parts.append(f"<p>Mean JSD over features: <b>{_fmt(mean)}</b> (real-vs-real floor {_fmt(floor)}); "
-                 f"{result.get('features_above_floor', 0)} of {len(result['features'])} features above their floor. "
-                 f"JSD base {result.get('jsd_base', 2):g} on fixed bins; W1 on raw samples; floor = median over "
-                 "random disjoint halves of the real clips, intervals are bootstrap quantiles.</p>")
+    parts.append(
+        f"<p>Mean JSD over features: <b>{_fmt(mean)}</b> (real-vs-real floor {_fmt(floor)}); "
+        f"{result.get('features_above_floor', 0)} of {len(result['features'])} features above their floor. "
+        f"JSD base {result.get('jsd_base', 2):g} on fixed bins; W1 on raw samples; floor = median over "
+        "random disjoint halves of the real clips, intervals are bootstrap quantiles.</p>"
+    )
     parts.append("<h2>Divergences</h2>" + metrics_table(result, config))
     for fig_name, png in figures.items():
         uri = data_uri(Path(png).read_bytes(), "image/png")
-        parts.append(f"<h2>{html.escape(fig_name)}</h2><img id='fig-{html.escape(fig_name)}' "
-                     f"alt='{html.escape(fig_name)}' src='{uri}'>")
+        parts.append(
+            f"<h2>{html.escape(fig_name)}</h2><img id='fig-{html.escape(fig_name)}' "
+            f"alt='{html.escape(fig_name)}' src='{uri}'>"
+        )
     if previews:
         parts.append("<h2>Previews</h2><div class='previews'>")
         for label, gif in previews.items():
             if gif:
-                parts.append(f"<figure><figcaption>{html.escape(label)}</figcaption>"
-                             f"<img class='pixel' id='preview-{html.escape(label)}' src='{data_uri(gif, 'image/gif')}'>"
-                             "</figure>")
+                parts.append(
+                    f"<figure><figcaption>{html.escape(label)}</figcaption>"
+                    f"<img class='pixel' id='preview-{html.escape(label)}' src='{data_uri(gif, 'image/gif')}'>"
+                    "</figure>"
+                )
         parts.append("</div>")
     for name, rows in (extra or {}).items():
-        parts.append(f"<h2>{html.escape(name)}</h2>" + dict_table(rows, name.lower().replace(' ', '-')))
-    parts.append("<h2>Raw metrics</h2><details><summary>metrics.json</summary><pre>"
-                 + html.escape(json.dumps(result, indent=1)) + "</pre></details></body></html>")
+        parts.append(f"<h2>{html.escape(name)}</h2>" + dict_table(rows, name.lower().replace(" ", "-")))
+    parts.append(
+        "<h2>Raw metrics</h2><details><summary>metrics.json</summary><pre>"
+        + html.escape(json.dumps(result, indent=1))
+        + "</pre></details></body></html>"
+    )
     atomic_write(path, "".join(parts))
     return path
 

@@ -28,7 +28,8 @@ def _title(name: str, spec: dict, feature: dict | None) -> str:
     if feature is None:
         return title
     if feature.get("jsd") is None:
-        return f"{title}\n(no comparison: {feature.get('reason') or 'no samples'})"
+        side = "real" if not feature.get("n_real") else "generated"
+        return f"{title}\nnot compared: no {side} samples"
     floor = feature.get("jsd_floor")
     floor_text = f", floor {floor:.3f}" if floor is not None else ""
     return f"{title}\nJSD {feature['jsd']:.3f}{floor_text}"
@@ -43,9 +44,15 @@ def pdf_figure(names, pdfs: dict[str, dict], config: dict, result: dict | None =
             pdf = per_feature[name]
             if not pdf["n"]:
                 continue
-            ax.stairs(pdf["density"], pdf["edges"], label=f"{label} (n={pdf['n']})",
-                      color=COLORS.get(label), fill=label == "real", alpha=0.35 if label == "real" else 1.0,
-                      linewidth=1.6)
+            ax.stairs(
+                pdf["density"],
+                pdf["edges"],
+                label=f"{label} (n={pdf['n']})",
+                color=COLORS.get(label),
+                fill=label == "real",
+                alpha=0.35 if label == "real" else 1.0,
+                linewidth=1.6,
+            )
         ax.set_xlabel(f"{spec.get('label', name)} ({spec.get('unit', '')})")
         ax.set_ylabel("PDF")
         ax.set_title(_title(name, spec, (result or {}).get("features", {}).get(name)), fontsize=9)

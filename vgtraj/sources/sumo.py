@@ -92,12 +92,17 @@ class SumoConfig:
     lane_spacing: float = 1.0  # m between resampled lane centre-line points
     time_to_teleport: float = 120.0  # s a jammed vehicle waits before SUMO teleports it (marked invalid)
     lanechange_duration: float = 2.0  # s a lane change takes (SUMO's default 0 jumps a lane in one step)
+    warmup_step: float = 1.0  # s; the warm-up runs at this coarser step (set to step_length to disable)
+    settle: float = 5.0  # s simulated at step_length after the warm-up, before the first window
+    max_yaw_rate: float = 120.0  # deg/s; a faster heading swing (SUMO chord artefact) ends the track
 
     def validate(self, where: str = "config") -> SumoConfig:
         if self.networks < 1 or self.scenes_per_network < 1:
             raise VgtrajError(f"{where}: networks and scenes_per_network must be >= 1")
         if not (self.seconds > 0 and self.step_length > 0 and self.warmup >= 0):
             raise VgtrajError(f"{where}: seconds and step_length must be > 0, warmup >= 0")
+        if self.warmup_step > self.step_length and abs(self.warmup / self.warmup_step - round(self.warmup / self.warmup_step)) > 1e-6:
+            raise VgtrajError(f"{where}: warmup {self.warmup} s must be a multiple of warmup_step {self.warmup_step} s")
         from vgtraj.sources.sumo_net import NET_KINDS
 
         bad = [k for k in self.net_kinds if k not in NET_KINDS]
@@ -132,7 +137,7 @@ def load_config(path=None, **overrides) -> SumoConfig:
         if not isinstance(data, dict):
             raise InputError(path, "a SUMO preset must be a mapping of knob: value")
         values = _merge(values, data, str(path))
-    values.update({k: v for k, v in overrides.items() if v is not None})
+    values = _merge(values, {k: v for k, v in overrides.items() if v is not None}, "settings")
     return SumoConfig(**{f.name: values[f.name] for f in fields(SumoConfig)}).validate(str(path or "config"))
 
 
@@ -152,10 +157,14 @@ class Window:
     speed: np.ndarray
     valid: np.ndarray
     signals: dict  # tls id -> list of F state strings
+    cut: dict  # vehicle id -> why its track ends early ("teleport", "yaw_jump")
 
 
-def _record_window(ls, frames: int, static: dict, tls_ids: list) -> Window:
-    """Step ``frames`` times, collecting subscribed vehicle states; teleported vehicles become invalid."""
+def _record_window(ls, frames: int, static: dict, tls_ids: list, teleporting: set, cfg: SumoConfig) -> Window:
+    """Step ``frames`` times, collecting subscribed vehicle states; teleported vehicles become invalid.
+
+    ``teleporting`` (vehicles off the network between a teleport's start and end) persists across windows.
+    """
     from libsumo import constants as tc
 
     start = ls.simulation.getTime()
@@ -166,10 +175,13 @@ def _record_window(ls, frames: int, static: dict, tls_ids: list) -> Window:
         ls.simulation.step()
         for vid in ls.simulation.getDepartedIDList():
             _subscribe(ls, vid, static)
-        gone.update(ls.simulation.getStartingTeleportIDList())
+        started = ls.simulation.getStartingTeleportIDList()
+        teleporting.update(started)
+        teleporting.difference_update(ls.simulation.getEndingTeleportIDList())
+        gone.update(started)
         gone.update(ls.simulation.getCollidingVehiclesIDList())
         for vid, res in ls.vehicle.getAllSubscriptionResults().items():
-            if vid in gone:
+            if vid in gone or vid in teleporting:
                 continue
             px, py = res[tc.VAR_POSITION]
             if abs(px) > 1e7 or abs(py) > 1e7:  # SUMO's INVALID_DOUBLE_VALUE while off the network
@@ -188,8 +200,17 @@ def _record_window(ls, frames: int, static: dict, tls_ids: list) -> Window:
     y = arr[..., 1] - lengths / 2 * np.cos(angle)
     heading = np.radians(90.0 - arr[..., 2])
     heading = (heading + np.pi) % (2 * np.pi) - np.pi
+    valid = arr[..., 4] > 0
+    # SUMO's angle is the front-back chord; on sharp junction lanes it can swing faster than any vehicle
+    # turns: drop the rest of such a track (like a teleport) instead of keeping a box that jumps.
+    turn = np.abs((np.diff(heading, axis=1) + np.pi) % (2 * np.pi) - np.pi)
+    jump = valid[:, 1:] & valid[:, :-1] & (turn > np.radians(cfg.max_yaw_rate) * cfg.step_length)
+    after = np.concatenate([np.zeros((len(ids), 1), bool), np.cumsum(jump, axis=1) > 0], axis=1)
+    valid &= ~after
+    cut = {v: "teleport" for v in ids if v in gone}
+    cut.update({ids[i]: "yaw_jump" for i in np.flatnonzero(jump.any(axis=1))})
     return Window(start=start, ids=ids, static=[static[v] for v in ids], x=x, y=y, heading=heading,
-                  speed=arr[..., 3], valid=arr[..., 4] > 0, signals=signals)
+                  speed=arr[..., 3], valid=valid, signals=signals, cut=cut)
 
 
 def _subscribe(ls, vid: str, static: dict) -> None:
@@ -255,7 +276,7 @@ def _scene_dict(win: Window, ego: int, smap, cfg: SumoConfig, scene_id: str, inf
             continue
         poly = np.concatenate([pts, np.zeros((len(pts), 1))], axis=1).astype(np.float32)
         map_features[lane_id] = {"type": kind, "polyline": poly, "width": float(width),
-                                     "speed_limit_kmh": float(speed * 3.6)}
+                                 "speed_limit_kmh": float(speed * 3.6)}
     lights = {}
     for light in smap.lights:
         sp = np.asarray(light.stop_point)
@@ -278,6 +299,7 @@ def _scene_dict(win: Window, ego: int, smap, cfg: SumoConfig, scene_id: str, inf
         "scenario_id": scene_id, "source_file": info["source_file"], "track_length": frames,
         "current_time_index": 0, "sdc_track_index": list(tracks).index(sdc), "objects_of_interest": [],
         "tracks_to_predict": {}, "sim_time": float(win.start), **info["extra"],
+        "ended_tracks": {win.ids[i]: win.cut[win.ids[i]] for i in keep if win.ids[i] in win.cut},
     }
     metadata["object_summary"] = {k: _object_summary(t, k) for k, t in tracks.items()}
     metadata["number_summary"] = _number_summary(metadata["object_summary"], lights, map_features)
@@ -320,7 +342,11 @@ def _write_pickle(path: Path, obj) -> None:
 
 
 def simulate_network(cfg: SumoConfig, index: int, out_dir: Path, progress=None) -> list[tuple[str, dict]]:
-    """Generate, simulate and cut one network; returns (file name, metadata) of each scene written."""
+    """Generate, simulate and cut one network; returns (file name, metadata) of each scene written.
+
+    Call it in a fresh process (libsumo holds one simulation per process); ``progress()`` is called
+    after each scene.
+    """
     import libsumo as ls
 
     from vgtraj.sources import sumo_net
@@ -336,28 +362,29 @@ def simulate_network(cfg: SumoConfig, index: int, out_dir: Path, progress=None) 
         net_path, net_params = sumo_net.build_network(kind, rng, cfg, tmp, net_seed)
         routes, dem_params = sumo_net.build_demand(net_path, rng, cfg, tmp, demand_seed, cfg.warmup + budget)
         smap = sumo_net.read_map(net_path, cfg.lane_spacing)
-        ls.start([sumo_net.sumo_binary("sumo"), "-n", str(net_path), "-r", str(routes),
-                  "--step-length", str(cfg.step_length), "--seed", str(sim_seed),
+        common = [sumo_net.sumo_binary("sumo"), "-n", str(net_path), "-r", str(routes), "--seed", str(sim_seed),
                   "--time-to-teleport", str(cfg.time_to_teleport), "--lanechange.duration",
-                  str(cfg.lanechange_duration), "--no-step-log", "--no-warnings",
-                  "--xml-validation", "never", "--ignore-route-errors"])
+                  str(cfg.lanechange_duration), "--no-step-log", "--no-warnings", "--xml-validation", "never",
+                  "--ignore-route-errors"]
+        begin = _warm_up(common, cfg, tmp)
+        ls.start([*common, "--step-length", str(cfg.step_length), *begin])
         try:
             info = {"version": f"SUMO {ls.getVersion()[1].split()[-1]}",
                     "source_file": f"sumo:seed={cfg.seed}:network={index}",
                     "extra": {"seed": cfg.seed, "network_index": index, "network_kind": kind,
                               "network_params": net_params, "demand_params": dem_params,
-                              "warmup": float(cfg.warmup)}}
+                              "warmup": float(cfg.warmup), "warmup_step": float(cfg.warmup_step)}}
             tls_ids = sorted({light.tls for light in smap.lights})
             static: dict = {}
-            if cfg.warmup > 0:
-                ls.simulation.step(cfg.warmup)
+            ls.simulation.step(cfg.warmup + cfg.settle)
             for vid in ls.vehicle.getIDList():
                 _subscribe(ls, vid, static)
             used: set[str] = set()
+            teleporting: set[str] = set()
             while len(written) < cfg.scenes_per_network and ls.simulation.getTime() - cfg.warmup < budget:
                 if ls.simulation.getMinExpectedNumber() == 0:
                     break
-                win = _record_window(ls, frames, static, tls_ids)
+                win = _record_window(ls, frames, static, tls_ids, teleporting, cfg)
                 for ego in _pick_egos(win, cfg, used, rng):
                     if len(written) >= cfg.scenes_per_network:
                         break
@@ -368,13 +395,29 @@ def simulate_network(cfg: SumoConfig, index: int, out_dir: Path, progress=None) 
                     _write_pickle(out_dir / name, scene)
                     written.append((name, _summary_entry(scene["metadata"])))
                     if progress is not None:
-                        progress.put(1)
+                        progress()
         finally:
             ls.close()
     if len(written) < cfg.scenes_per_network:
         log.warning("network %d (%s): only %d of %d scenes found egos with >= %d neighbours",
                     index, kind, len(written), cfg.scenes_per_network, cfg.min_neighbors)
     return written
+
+
+def _warm_up(common: list, cfg: SumoConfig, tmp: Path) -> list[str]:
+    """Fill the network with the sumo binary at the coarse ``warmup_step`` (10x fewer steps than 0.1 s)
+    and hand over through a saved state; returns the extra arguments that load it."""
+    from vgtraj.sources.sumo_net import run_tool
+
+    step = cfg.warmup_step
+    if cfg.warmup <= 0 or step <= cfg.step_length:
+        return []
+    state = tmp / "warmup.state.xml"
+    run_tool([*common, "--step-length", str(step), "--begin", "0", "--end", str(cfg.warmup + step),
+              "--save-state.times", str(cfg.warmup), "--save-state.files", str(state)], "sumo warm-up")
+    if not state.exists():
+        raise VgtrajError(f"sumo warm-up wrote no state at t={cfg.warmup}: warmup must be a multiple of warmup_step")
+    return ["--load-state", str(state)]
 
 
 def _summary_entry(metadata: dict) -> dict:
@@ -386,20 +429,51 @@ def _summary_entry(metadata: dict) -> dict:
 
 # ---------------------------------------------------------------- driver (parent process)
 
-_QUEUE = None
 
 
-def _init_worker(queue) -> None:
-    global _QUEUE
-    _QUEUE = queue
+def _worker(cfg: SumoConfig, index: int, out_dir: str, queue) -> None:
+    """One network in a fresh process; reports ("scene" | "done" | "error", index, value) on ``queue``."""
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
-
-
-def _worker(cfg: SumoConfig, index: int, out_dir: str):
     try:
-        return "ok", simulate_network(cfg, index, Path(out_dir), _QUEUE)
+        entries = simulate_network(cfg, index, Path(out_dir), lambda: queue.put(("scene", index, None)))
+        queue.put(("done", index, entries))
     except Exception as exc:  # custom exceptions do not all survive pickling: send the message
-        return "error", f"{type(exc).__name__}: {exc}"
+        queue.put(("error", index, f"{type(exc).__name__}: {exc}"))
+
+
+def _run_networks(cfg: SumoConfig, out: Path, workers: int, bar) -> dict[int, list]:
+    """Run every network in its own spawned process, ``workers`` at a time; a crashed one is an error."""
+    import multiprocessing as mp
+    import queue as queues
+
+    ctx = mp.get_context("spawn")
+    messages = ctx.Queue()
+    todo, running, results = list(range(cfg.networks)), {}, {}
+    try:
+        while todo or running:
+            while todo and len(running) < workers:
+                i = todo.pop(0)
+                running[i] = ctx.Process(target=_worker, args=(cfg, i, str(out), messages), daemon=True)
+                running[i].start()
+            try:
+                kind, i, value = messages.get(timeout=0.5)
+            except queues.Empty:
+                for i, proc in running.items():
+                    if proc.exitcode not in (None, 0):  # died without a word (a crash in SUMO)
+                        raise VgtrajError(f"SUMO network {i} (seed {cfg.seed}): worker died with exit code "
+                                          f"{proc.exitcode}") from None
+                continue
+            if kind == "scene":
+                bar.update(1)
+            elif kind == "error":
+                raise VgtrajError(f"SUMO network {i} (seed {cfg.seed}): {value}")
+            else:
+                results[i] = value
+                running.pop(i).join()
+    finally:
+        for proc in running.values():
+            proc.terminate()
+    return results
 
 
 def generate_scenes(out_dir, networks: int = 1, scenes_per_network: int = 2, seconds: float = 15.0, seed: int = 0,
@@ -410,8 +484,6 @@ def generate_scenes(out_dir, networks: int = 1, scenes_per_network: int = 2, sec
     ``overrides`` (any SumoConfig field) win over it. Returns the scene pickles written, in order;
     ``dataset_summary.pkl`` and ``dataset_mapping.pkl`` make ``out_dir`` a ScenarioNet database.
     """
-    import multiprocessing as mp
-
     from tqdm import tqdm
 
     explicit = {"networks": networks, "scenes_per_network": scenes_per_network, "seconds": seconds,
@@ -423,26 +495,9 @@ def generate_scenes(out_dir, networks: int = 1, scenes_per_network: int = 2, sec
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     workers = max(1, min(workers or os.cpu_count() or 1, cfg.networks))
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    results: dict[int, list] = {}
     total = cfg.networks * cfg.scenes_per_network
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(queue,), maxtasksperchild=1) as pool, \
-            tqdm(total=total, desc="sumo scenes", unit="scene", disable=not progress) as bar:
-        pending = {i: pool.apply_async(_worker, (cfg, i, str(out))) for i in range(cfg.networks)}
-        while pending:
-            try:
-                bar.update(queue.get(timeout=0.1))
-            except Exception:  # queue.Empty
-                pass
-            for i in [i for i, r in pending.items() if r.ready()]:
-                status, value = pending.pop(i).get()
-                if status == "error":
-                    pool.terminate()
-                    raise VgtrajError(f"SUMO network {i} (seed {cfg.seed}): {value}")
-                results[i] = value
-        while not queue.empty():
-            bar.update(queue.get())
+    with tqdm(total=total, desc="sumo scenes", unit="scene", disable=not progress) as bar:
+        results = _run_networks(cfg, out, workers, bar)
     entries = [e for i in sorted(results) for e in results[i]]
     if not entries:
         raise VgtrajError(f"no SUMO scene found an ego with >= {cfg.min_neighbors} neighbours within "

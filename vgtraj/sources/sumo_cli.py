@@ -26,6 +26,17 @@ def register(commands, bench) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
+    b = bench.add_parser("sumo", help="SUMO scene throughput (JSON: median scenes/s over --repeats runs)",
+                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    b.add_argument("--config", default=None, help="preset YAML (default: built-in defaults)")
+    b.add_argument("--networks", type=int, default=2)
+    b.add_argument("--scenes-per-network", type=int, default=5)
+    b.add_argument("--seconds", type=float, default=15.0)
+    b.add_argument("--seed", type=int, default=1)
+    b.add_argument("--workers", type=int, default=None)
+    b.add_argument("--repeats", type=int, default=3, help="runs; the median is reported")
+    b.set_defaults(func=run_bench)
+
 
 def run(args) -> int:
     from vgtraj.sources.sumo import generate_scenes
@@ -38,3 +49,26 @@ def run(args) -> int:
     print(json.dumps({"out": str(args.out), "scenes": len(paths), "seconds": round(elapsed, 2),
                       "scenes_per_s": round(len(paths) / elapsed, 3) if elapsed > 0 else None}))
     return 0 if paths else 1
+
+
+def run_bench(args) -> int:
+    import statistics
+    import tempfile
+
+    from vgtraj.sources.sumo import generate_scenes
+
+    times, counts = [], []
+    for _ in range(max(1, args.repeats)):
+        with tempfile.TemporaryDirectory(prefix="vgtraj-bench-sumo-") as out:
+            start = time.perf_counter()
+            paths = generate_scenes(out, networks=args.networks, scenes_per_network=args.scenes_per_network,
+                                    seconds=args.seconds, seed=args.seed, config=args.config, workers=args.workers,
+                                    progress=False)
+            times.append(time.perf_counter() - start)
+            counts.append(len(paths))
+    median = statistics.median(times)
+    print(json.dumps({"bench": "sumo", "networks": args.networks, "scenes_per_network": args.scenes_per_network,
+                      "seconds": args.seconds, "config": args.config, "repeats": len(times),
+                      "scenes": counts[0], "median_s": round(median, 3), "scenes_per_s": round(counts[0] / median, 3),
+                      "runs_s": [round(t, 3) for t in times]}))
+    return 0

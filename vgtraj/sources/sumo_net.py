@@ -31,7 +31,7 @@ def sumo_binary(name: str) -> str:
     return str(sumo_home() / "bin" / name)
 
 
-def _run(cmd: list[str], what: str) -> None:
+def run_tool(cmd: list[str], what: str) -> None:
     env = {"SUMO_HOME": str(sumo_home()), "PATH": str(sumo_home() / "bin")}
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if proc.returncode != 0:
@@ -76,16 +76,15 @@ def build_network(kind: str, rng: np.random.Generator, cfg, out: Path, seed: int
             params["perturb"] = sd
     else:
         raise VgtrajError(f"unknown network kind {kind!r}; choose from {', '.join(NET_KINDS)}")
-    params["lanes"] = int(net["max_lanes"])
     for key, value in list(params.items()):
-        if key not in ("perturb", "lanes"):
+        if key != "perturb":
             args += [f"--{key}", f"{value:.2f}" if isinstance(value, float) else str(value)]
     path = out / "net.net.xml"
     cmd = [sumo_binary("netgenerate"), *args, "-L", str(net["max_lanes"]), "--random-lanenumber",
            "-S", str(net["speed"]), "--no-turnarounds", "--tls.guess",
            "--tls.guess.threshold", str(net["tls_threshold"]), "--tls.default-type", net["tls_type"],
            "--seed", str(seed), "--xml-validation", "never", "-o", str(path)]
-    _run(cmd, f"netgenerate ({kind})")
+    run_tool(cmd, f"netgenerate ({kind})")
     return path, params
 
 
@@ -130,7 +129,7 @@ def build_demand(net_path: Path, rng: np.random.Generator, cfg, out: Path, seed:
            "--period", f"{period:.3f}", "--min-distance", str(dem["min_trip_distance"]), "--validate",
            "--seed", str(seed), "-b", "0", "-e", f"{end:.1f}", "--trip-attributes", 'type="mix"',
            "--additional-files", str(vtypes)]
-    _run(cmd, "randomTrips.py")
+    run_tool(cmd, "randomTrips.py")
     return routes, {"period": period}
 
 

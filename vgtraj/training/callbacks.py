@@ -68,9 +68,15 @@ class SamplePanel(L.Callback):
         self.every, self.num, self.frames, self.seed = every, num, frames, seed
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
-        if self.every <= 0 or trainer.global_step % self.every or pl_module.last_real is None:
-            return
-        if not trainer.is_global_zero:
+        if self.every > 0 and trainer.global_step % self.every == 0:
+            self.write(trainer, pl_module)
+
+    def on_train_end(self, trainer, pl_module):
+        if self.every > 0 and trainer.global_step % self.every:  # the final state, unless just written
+            self.write(trainer, pl_module)
+
+    def write(self, trainer, pl_module) -> None:
+        if not trainer.is_global_zero or pl_module.last_real is None:
             return
         from vgtraj.training.generate import synthesize
 
@@ -132,8 +138,16 @@ class FVDCallback(L.Callback):
         detector = self._detector(pl_module.device)
         if detector is None:
             return
-        lengths = self.lengths or sorted({16, int(pl_module.hparams.train_frames)})
-        metrics = {f"fvd/fvd{n}": self.fvd(trainer, pl_module, detector, n) for n in lengths}
+        from vgtraj.errors import VgtrajError
+
+        metrics = {}
+        for n in self.lengths or sorted({16, int(pl_module.hparams.train_frames)}):
+            try:
+                metrics[f"fvd/fvd{n}"] = self.fvd(trainer, pl_module, detector, n)
+            except VgtrajError as exc:  # e.g. no real clip that long: skip this length, keep training
+                log.warning("FVD%d skipped: %s", n, exc)
+        if not metrics:
+            return
         log.info("iteration %d: %s", trainer.global_step, json.dumps(metrics))
         for logger in trainer.loggers:
             logger.log_metrics(metrics, step=trainer.global_step)

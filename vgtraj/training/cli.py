@@ -42,6 +42,7 @@ def register(commands, bench) -> None:
     btrain.add_argument("--steps", type=int, default=5, help="timed iterations")
     btrain.add_argument("--warmup", type=int, default=2, help="untimed iterations first")
     btrain.add_argument("--batch", type=int, default=None, help="override the preset's per-device batch")
+    btrain.add_argument("--clip-frames", type=int, default=None, help="override data.clip_frames (gen_frames follows)")
     _preset_args(btrain)
     btrain.set_defaults(func=_bench_train)
 
@@ -141,6 +142,9 @@ def model_from_preset(path: str, args):
         raise InputError(path, f"cannot read preset: {exc}") from None
     model = dict(cfg.get("model") or {})
     model["train_frames"] = int((cfg.get("data") or {}).get("clip_frames", model.get("train_frames", 128)))
+    if getattr(args, "clip_frames", None):  # keep the preset's generated-vs-trained margin
+        margin = int(model.get("gen_frames", 160)) - model["train_frames"]
+        model["train_frames"], model["gen_frames"] = args.clip_frames, args.clip_frames + max(0, margin)
     model["raster"] = {"height": args.height, "width": args.width, "fps": args.fps}
     if args.width_mult is not None:
         model["width_mult"] = args.width_mult
@@ -201,9 +205,10 @@ def _bench_train(args) -> int:
                         enable_progress_bar=False, enable_model_summary=False, callbacks=[timer],
                         default_root_dir=os.environ.get("TMPDIR", "/tmp"))
     trainer.fit(model, train_dataloaders=DataLoader(RandomClips(), batch_size=batch))
-    per_step = [b - a for a, b in zip(timer.stamps[args.warmup:], timer.stamps[args.warmup + 1:])]
+    stamps = timer.stamps[max(0, args.warmup - 1):]  # each timed iteration ends one interval
+    per_step = [b - a for a, b in zip(stamps, stamps[1:])]
     if not per_step:
-        raise VgtrajError("bench train needs --steps >= 2 timed iterations")
+        raise VgtrajError("bench train needs --warmup >= 1 or --steps >= 2")
     median = statistics.median(per_step)
     timed = len(per_step)
     result = {"clips_per_s": round(batch / median, 4), "s_per_iteration": round(median, 4),

@@ -160,8 +160,14 @@ class ShardDataModule(L.LightningDataModule):
                             self.shuffle_buffer, self.resampled, skip_batches=self._resume_batches)
         if self._resume_batches:
             log.info("resuming data stream: skipping %d batches per rank", self._resume_batches)
-        return DataLoader(stream, batch_size=self.batch_size, num_workers=self.num_workers,
-                          persistent_workers=self.num_workers > 0, pin_memory=torch.cuda.is_available())
+        world = self.trainer.world_size if self.trainer is not None else 1
+        workers = self.num_workers
+        if not self.resampled and 0 < len(self.shard_paths) // world < workers:
+            workers = len(self.shard_paths) // world
+            log.warning("only %d shard(s) per rank: using %d data worker(s) instead of %d",
+                        len(self.shard_paths) // world, workers, self.num_workers)
+        return DataLoader(stream, batch_size=self.batch_size, num_workers=workers,
+                          persistent_workers=workers > 0, pin_memory=torch.cuda.is_available())
 
     def on_after_batch_transfer(self, batch, dataloader_idx: int):
         """uint8 travels to the device (4x less traffic); scale to [-1, 1] there."""

@@ -109,6 +109,12 @@ class VideoGAN(L.LightningModule):
         starts = torch.randint(0, h.gen_frames - h.train_frames + 1, (batch,), generator=gen, device=gen.device)
         return torch.stack([v[:, s:s + h.train_frames] for v, s in zip(video, starts.tolist())])
 
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["vgtraj"] = {"skipped_clips": self.skipped_clips}
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self.skipped_clips = int(checkpoint.get("vgtraj", {}).get("skipped_clips", 0))
+
     def _step_d(self, opt) -> None:
         opt.optimizer.step()  # raw step: keeps global_step == iterations (see module docstring)
 

@@ -1,0 +1,186 @@
+"""Clip cutting, turn balancing, the resumable shard build, parts, info and preview."""
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+from test_raster import make_scene
+
+from vgtraj.cli import main
+from vgtraj.raster.build import build_dataset
+from vgtraj.raster.config import load_raster_config
+from vgtraj.raster.render import SceneRenderer
+from vgtraj.raster.resample import ego_track
+from vgtraj.raster.windows import balance, cut_windows
+from vgtraj.shards import Clip, iter_clips, write_shard
+from vgtraj.sources import scenario_to_scenarionet_dict
+
+CFG = load_raster_config("paper", clip_seconds=2.0, stride_seconds=1.0)
+NATURAL = load_raster_config(CFG, turn_fraction=-1.0)  # keep every window
+
+
+def write_scenes(folder, specs):
+    """specs: list of (seconds, turn_deg); one ScenarioNet pickle each."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, (seconds, turn) in enumerate(specs):
+        sc = make_scene(seconds=seconds, turn_deg=turn, others=[(6.0, 0.0, 0.0, 4.0, 2.0), (-5.0, 3.0, 0.1, 4.0, 2.0)],
+                        lights=[(4.0, -3.0, 1 + i % 3)], sid=f"s{i:02d}")
+        with open(folder / f"sd_test_s{i:02d}.pkl", "wb") as f:
+            pickle.dump(scenario_to_scenarionet_dict(sc), f)
+    return folder
+
+
+def clips_by_key(folder):
+    return {c.key: c for c in iter_clips(folder)}
+
+
+def test_cut_windows_stride_whole_scenes_and_min_seconds():
+    sc = make_scene(seconds=5.0, turn_deg=0)
+    _, _, heading, valid = ego_track(sc)
+    wins = cut_windows(heading, valid, CFG)
+    assert [w.start for w in wins] == [0, 10, 20, 30] and all(w.num_frames == 20 for w in wins)
+    short = make_scene(seconds=1.2)
+    _, _, heading, valid = ego_track(short)
+    (only,) = cut_windows(heading, valid, CFG)
+    assert only.whole_scene and only.num_frames == 12
+    assert cut_windows(heading, valid, load_raster_config("paper", clip_seconds=2.0, min_seconds=1.5)) == []
+
+
+def test_turning_flag_and_sampler_hits_target_on_mixed_set():
+    turning = []
+    for i in range(60):  # one scene in six turns 90 deg: natural share ~ 0.2 of windows
+        sc = make_scene(seconds=4.0, turn_deg=90 if i % 6 == 0 else 5)
+        _, _, heading, valid = ego_track(sc)
+        turning += [w.turning for w in cut_windows(heading, valid, CFG)]
+    turning = np.array(turning)
+    assert 0.1 < turning.mean() < 0.3
+    keep = balance(turning, 0.4, seed=1)
+    assert turning[keep].mean() == pytest.approx(0.4, abs=0.01)
+    keep = balance(turning, 0.4, max_clips=50, seed=1)
+    assert len(keep) == 50 and turning[keep].mean() == pytest.approx(0.4, abs=0.01)
+    assert (balance(turning, 0.4, seed=1) == balance(turning, 0.4, seed=1)).all()
+    assert len(balance(turning, None)) == len(turning)
+
+
+def test_build_crash_mid_shard_then_resume_matches_clean_build(tmp_path, monkeypatch):
+    scenes = write_scenes(tmp_path / "scenes", [(3.0, 0), (3.0, 60), (2.5, 0), (1.5, 0), (3.0, 45)])
+    clean = build_dataset([scenes], tmp_path / "clean", NATURAL, clips_per_shard=3, progress=False)
+    assert clean["counts"]["clips"] == 8 and len(clean["shards"]) == 3
+    real_render, calls = SceneRenderer.render, {"n": 0}
+
+    def flaky(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 5:  # second clip of the second shard
+            raise RuntimeError("power cut")
+        return real_render(self, *args, **kwargs)
+
+    out = tmp_path / "crashed"
+    monkeypatch.setattr(SceneRenderer, "render", flaky)
+    with pytest.raises(RuntimeError, match="power cut"):
+        build_dataset([scenes], out, NATURAL, clips_per_shard=3, progress=False)
+    assert (out / "clips-000000.tar").exists() and not (out / "clips-000001.tar").exists()
+    assert len(list(iter_clips(out / "clips-000000.tar"))) == 3  # only complete shards under final names
+    first = (out / "clips-000000.tar").stat().st_mtime_ns
+    monkeypatch.setattr(SceneRenderer, "render", real_render)
+    again = build_dataset([scenes], out, NATURAL, clips_per_shard=3, progress=False)
+    assert (out / "clips-000000.tar").stat().st_mtime_ns == first  # finished shard kept
+    assert not list(out.glob("*.tmp"))
+    a, b = clips_by_key(tmp_path / "clean"), clips_by_key(out)
+    assert list(a) == list(b)
+    for k in a:
+        np.testing.assert_array_equal(a[k].frames, b[k].frames)
+        assert a[k].meta == b[k].meta
+        assert all((a[k].truth[c] == b[k].truth[c]).all() for c in a[k].truth)
+    assert again["counts"] == clean["counts"]
+
+
+def test_manifest_card_bad_inputs_and_lossless_round_trip(tmp_path):
+    scenes = write_scenes(tmp_path / "scenes", [(3.0, 0), (3.0, 50), (1.0, 0)])
+    (scenes / "sd_test_broken.pkl").write_bytes(b"\x80\x04 not really a pickle")
+    man = build_dataset([scenes], tmp_path / "ds", NATURAL, clips_per_shard=4,
+                        progress=False, command="vgtraj rasterize scenes --out ds")
+    c = man["counts"]
+    assert c["skipped"] == 1 and c["scenarios"] == 3 and c["whole_scene_clips"] == 1
+    assert c["clips"] == sum(s["clips"] for s in man["shards"]) == 2 * 2 + 1
+    assert c["light_frames"]["red"] + c["light_frames"]["yellow"] + c["light_frames"]["green"] > 0
+    on_disk = json.loads((tmp_path / "ds" / "manifest.json").read_text())
+    assert on_disk["shards"][0]["sha256"] == man["shards"][0]["sha256"] and len(on_disk["shards"][0]["sha256"]) == 64
+    card = (tmp_path / "ds" / "DATA_CARD.md").read_text()
+    assert "vgtraj rasterize scenes --out ds" in card and "| clips | 5 |" in card
+    # shards hold exactly what the renderer drew
+    for clip in iter_clips(tmp_path / "ds"):
+        assert clip.truth is not None and clip.meta["num_frames"] == clip.num_frames
+    sc = make_scene(seconds=3.0, others=[(6.0, 0.0, 0.0, 4.0, 2.0)])
+    ref = SceneRenderer(sc, CFG).render(0, 20, seed=3)
+    write_shard(tmp_path / "one" / "x.tar", [ref])
+    (back,) = iter_clips(tmp_path / "one")
+    np.testing.assert_array_equal(back.frames, ref.frames)
+
+
+def test_parts_build_one_dataset(tmp_path):
+    scenes = write_scenes(tmp_path / "scenes", [(3.0, 0), (3.0, 60), (2.5, 0), (3.0, 45)])
+    whole = build_dataset([scenes], tmp_path / "whole", NATURAL, clips_per_shard=2, progress=False)
+    out = tmp_path / "parts"
+    for i in (1, 0):  # any order; the last part to finish writes the combined manifest
+        assert not (out / "manifest.json").exists()
+        build_dataset([scenes], out, NATURAL, part=(i, 2), clips_per_shard=2, progress=False)
+    combined = json.loads((out / "manifest.json").read_text())
+    assert (out / "DATA_CARD.md").exists()
+    ids = lambda folder: sorted((c.meta["scenario_id"], c.meta["window_start"]) for c in iter_clips(folder, False))  # noqa: E731
+    per_part = ids(out)
+    assert len(per_part) == combined["counts"]["clips"] and len(set(per_part)) == len(per_part)
+    assert per_part == ids(tmp_path / "whole")
+    assert combined["counts"]["scenarios"] == whole["counts"]["scenarios"] == 4
+
+
+def test_info_and_preview(tmp_path, capsys):
+    sc = make_scene(seconds=3.0, turn_deg=40, others=[(6.0, 0.0, 0.0, 4.0, 2.0)])  # turning: every frame differs
+    r = SceneRenderer(sc, CFG)
+    write_shard(tmp_path / "real" / "clips-000000.tar", [r.render(0, 20), r.render(10, 20)])
+    assert main(["info", str(tmp_path / "real"), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info == {"clips": 2, "frames_per_clip": 20, "height": 96, "width": 54, "fps": 10.0, "has_truth": True,
+                    "shards": 1}
+    gen = Clip("g0", np.full((7, 96, 54, 3), 255, np.uint8), {"fps": 10, "height": 96, "width": 54, "num_frames": 7})
+    write_shard(tmp_path / "gen" / "clips-000000.tar", [gen, Clip("g1", gen.frames[:5], dict(gen.meta, num_frames=5))])
+    assert main(["info", str(tmp_path / "gen"), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["has_truth"] is False and info["frames_per_clip"] == [7, 5]
+    gif = tmp_path / "p.gif"
+    assert main(["preview", str(tmp_path / "real"), "--out", str(gif), "--clips", "2", "--scale", "3"]) == 0
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        assert im.n_frames == 20 and im.size == (2 * 54 * 3 + 2, 96 * 3)
+        first = np.asarray(im.convert("RGB"))
+    assert (first[48 * 3 + 1, 27 * 3 + 1] == 0).all()  # ego pixel, upscaled by nearest neighbour
+    assert main(["preview", str(tmp_path / "real"), "--out", str(tmp_path / "p.txt")]) == 2
+
+
+@pytest.mark.slow
+def test_killed_process_leaves_no_corrupt_shard(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    scenes = write_scenes(tmp_path / "scenes", [(3.0, 0)] * 6)
+    out = tmp_path / "ds"
+    cmd = [sys.executable, "-m", "vgtraj.cli", "rasterize", str(scenes), "--out", str(out), "--config", "paper",
+           "--clips-per-shard", "1", "--turn-fraction", "-1", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(out.glob("clips-*.tar")):
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    for shard in out.glob("clips-*.tar"):  # whatever exists under a final name is complete
+        assert len(list(iter_clips(shard))) == 1
+    assert subprocess.run(cmd, capture_output=True).returncode == 0
+    clean = tmp_path / "clean"
+    assert subprocess.run(cmd[:6] + [str(clean)] + cmd[7:], capture_output=True).returncode == 0
+    a, b = clips_by_key(out), clips_by_key(clean)
+    assert list(a) == list(b) and len(a) == 6
+    assert all((a[k].frames == b[k].frames).all() for k in a)
