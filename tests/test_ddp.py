@@ -17,7 +17,8 @@ def test_two_rank_ddp_reads_disjoint_shards_and_keeps_weights_equal(tmp_path):
         {"class_path": "vgtraj.training.callbacks.DataAudit", "init_args": {"out_dir": str(audit)}}]}}))
     args = tiny_train_args(shards, tmp_path / "run", max_steps=3, every=3)
     args = ["--config", str(config), *args, "--trainer.devices", "2",
-            "--trainer.strategy", "ddp_find_unused_parameters_true", "--samples.every", "0"]
+            "--trainer.strategy", "ddp_find_unused_parameters_true", "--samples.every", "0",
+            "--data.num_workers", "1"]  # worker processes must know their rank too
     env = {**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"}
     proc = subprocess.run([sys.executable, "-m", "vgtraj.cli", "train", *args], env=env, capture_output=True,
                           text=True, timeout=300)

@@ -7,7 +7,15 @@ import pytest
 from scipy.stats import wasserstein_distance
 
 from vgtraj.errors import InputError
-from vgtraj.metrics.divergence import _w1_weighted, compare, histogram, jsd, load_config, summary_table
+from vgtraj.metrics.divergence import (
+    _w1_weighted,
+    compare,
+    histogram,
+    jsd,
+    likelihood,
+    load_config,
+    summary_table,
+)
 from vgtraj.metrics.scene_stats import FEATURES, SceneStats
 
 
@@ -93,3 +101,13 @@ def test_config_without_bins_for_a_feature_is_a_named_error(tmp_path):
     path.write_text("features:\n  sizes: {lo: 0, hi: 30, bins: 60}\n")
     with pytest.raises(InputError, match="bad.yaml.*min_center_distance"):
         load_config(path)
+
+
+def test_likelihood_rewards_the_matching_set(config):
+    rng = np.random.default_rng(4)
+    real = stats(clips_from(rng, 20, 6.0))
+    near = compare(real, stats(clips_from(rng, 20, 6.0), prefix="g"), config)["features"]["rel_speed"]
+    far = compare(real, stats(clips_from(rng, 20, 12.0), prefix="g"), config)["features"]["rel_speed"]
+    assert 0 < far["likelihood"] < near["likelihood"] <= 1
+    spec = {"lo": 0.0, "hi": 2.0, "bins": 2}
+    assert likelihood(np.array([0.5, 1.5]), np.array([0.5, 1.5]), spec, pseudocount=0) == pytest.approx(0.5)

@@ -82,7 +82,7 @@ def test_ego_speed_from_a_passed_green_light():
 
 
 def test_ego_speed_and_yaw_rate_while_turning():
-    v, w, dt = 5.0, 0.3, 0.1
+    v, w = 5.0, 0.3
     px, py = np.array([6.0, 4.0, -3.0]), np.array([-2.0, 3.0, 4.0])  # lights in the ego frame
     vx, vy = -v + w * py, -w * px  # a static point seen from a turning ego
     est_v, est_w = ego_motion_from_lights(np.zeros(3, int), px, py, vx, vy, 1)

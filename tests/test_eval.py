@@ -198,3 +198,12 @@ def test_extracted_tables_folder_gives_the_same_statistics_as_the_shards(shards,
         assert np.allclose(
             np.sort(from_shards.samples[name]), np.sort(from_tables.samples[name]), atol=1e-5
         ), name
+
+
+def test_repeated_clip_keys_are_counted_as_separate_clips(shards):
+    from vgtraj.metrics.evaluate import side_from_clips
+    from vgtraj.shards import iter_clips
+
+    clips = list(iter_clips(shards / "gen.tar"))
+    side = side_from_clips(clips + clips, "generated", StatsParams(), ["twice"], progress=False)
+    assert side.num_clips == 2 * len(clips) and side.stats.num_frames == 2 * sum(c.num_frames for c in clips)

@@ -63,8 +63,12 @@ def test_writes_a_scenarionet_database(db):
                 mid = (st["velocity"][1:] + st["velocity"][:-1])[both] / 2
                 assert np.median(np.abs(moved - mid)) < 0.3  # turns at junctions deviate, most frames agree
                 assert np.hypot(*moved.T).max() < 30  # no lane-change or teleport jumps between valid frames
+        lanes = [light["lane"] for light in d["dynamic_map_states"].values()]
+        assert len(set(lanes)) == len(lanes), "one light per incoming lane"
         for light in d["dynamic_map_states"].values():
             assert light["type"] == "TRAFFIC_LIGHT" and light["lane"] in d["map_features"]
+            lane_end = d["map_features"][light["lane"]]["polyline"][-1]
+            np.testing.assert_allclose(light["stop_point"], lane_end, atol=1e-3)  # stop point = end of lane
             assert len(light["state"]["object_state"]) == t and light["stop_point"].shape == (3,)
             assert all(s.startswith("LANE_STATE_") for s in light["state"]["object_state"])
         assert all(f["type"].startswith("LANE_") and f["polyline"].shape[1] == 3 for f in d["map_features"].values())
@@ -169,7 +173,7 @@ def test_presets_and_bad_config(tmp_path):
     root = QUICK.parent
     assert asdict(load_config(root / "default.yaml")) == asdict(SumoConfig()), "default.yaml lists the defaults"
     dense = load_config(root / "dense.yaml", seed=3)
-    assert dense.demand["period"] == [0.25, 0.4] and dense.demand["num_vtypes"] == 40 and dense.seed == 3
+    assert dense.demand["period"] == [0.4, 0.6] and dense.demand["num_vtypes"] == 40 and dense.seed == 3
     bad = tmp_path / "bad.yaml"
     bad.write_text("demand:\n  perod: [0.4, 0.5]\n")
     with pytest.raises(VgtrajError, match="perod"):
@@ -202,3 +206,9 @@ def test_teleported_vehicles_are_invalid_from_the_teleport_on(tmp_path):
             assert vid != d["metadata"]["sdc_id"]
             ended += why == "teleport"
     assert ended > 0
+
+
+def test_a_failing_network_is_a_clear_error(tmp_path):
+    with pytest.raises(VgtrajError, match=r"SUMO network 0 \(seed 0\): netgenerate \(grid\) failed"):
+        generate_scenes(tmp_path, networks=1, seed=0, progress=False, net_kinds=["grid"], net={"grid_number": [1, 1]})
+    assert not list(tmp_path.glob("*.pkl"))

@@ -15,6 +15,7 @@ from vgtraj.metrics.sweep import (
     parse_trial_args,
     run_sweep,
     trial_command,
+    trial_name,
     trial_steps,
 )
 
@@ -28,6 +29,8 @@ def test_raster_scale_sweep_expands_to_one_trial_per_scale():
     assert all(Path(SWEEP.parents[1] / t["raster_config"]).is_file() for t in trials)  # the presets exist
     assert {t["train_config"] for t in trials} == {"conf/train/demo.yaml"}
     assert len(expand_trials(sweep, max_trials=2)) == 2
+    assert trial_name(2, trials[2], ["raster_config"]) == "02-scale_5"
+    assert trial_name(0, {"ppm": 4.5, "s": "a/b"}, ["ppm", "s"]) == "00-4.5-a_b"  # no stem of a number
     assert sweep["metric"]["name"] == "eval/mean_jsd" and "${args}" in sweep["command"]
 
 

@@ -18,3 +18,6 @@ palette:
   red: [255, 0, 0]
   yellow: [255, 210, 0]
   green: [0, 200, 0]
+# static map canvas at 2x the output resolution: lane edges exact to 1/4 px (4 -> 1/8 px, ~10% slower)
+map_supersample: 2
+map_tile_m: 64

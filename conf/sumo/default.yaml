@@ -24,7 +24,7 @@ net:                        # netgenerate; [lo, hi] ranges are drawn uniformly p
   tls_threshold: 40         # --tls.guess.threshold: signals at junctions with >= 3 incoming roads
   tls_type: actuated        # actuated | static | delay_based (actuated changes far more often)
 demand:                     # randomTrips.py
-  period: [0.4, 0.7]        # s between departures, drawn per network (0.15 gridlocks)
+  period: [0.7, 1.2]        # s between departures, drawn per network (< 0.5 saturates: queues grow)
   fringe_factor: 5
   min_trip_distance: 100.0  # m
   num_vtypes: 40            # vTypes sampled from the mix below: varied box sizes

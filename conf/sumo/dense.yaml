@@ -1,5 +1,5 @@
-# Heavy traffic: more departures and egos with more neighbours (queues, more interactions).
+# Heavy traffic: departures faster than the networks drain (queues grow over the run), egos with
+# more neighbours. Below a period of ~0.2 s the networks gridlock and SUMO teleports vehicles.
 demand:
-  period: [0.25, 0.4]       # below ~0.2 the networks gridlock and SUMO teleports vehicles
+  period: [0.4, 0.6]
 min_neighbors: 8
-warmup: 300.0

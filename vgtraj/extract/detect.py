@@ -5,8 +5,8 @@ between frames, so masks, morphology and connected components never leak across 
 
 1. RGB -> HSV. A mask per signal colour (hue within ``light_hue_tol`` of the palette's red / yellow /
    green, saturated and bright) -> light discs with their state.
-2. Every light pixel (and a one-pixel rim) is given back to what the disc hides: the nearest visible
-   colour, or the colour of an object whose visible pixels' convex hull covers it, so a vehicle under
+2. Every light pixel (and a one-pixel rim) is given back to the object the disc hides: the colour of
+   an object whose visible pixels' convex hull covers it (else background), so a vehicle passing under
    a light is whole again before the agent pass.
 3. Separate masks for the ego (dark) and for the other agents (saturated, not a signal hue, which keeps
    grey lanes and the white background out); morphological opening on every mask.
@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from vgtraj.errors import InputError
 
@@ -63,8 +62,9 @@ class DetectConfig:
     light_area_rel: tuple[float, float] = (0.6, 1.5)  # x the disc area pi*(d/2)^2
     light_diameter_m: float = 2.0
     min_rectangularity: float = 0.65
-    min_rectangularity_cut: float = 0.5  # a box cut by the border is still a convex polygon
-    light_border_min_rel: float = 0.25  # a disc cut by the border: at least this share of it visible
+    min_rectangularity_loose: float = 0.5  # for boxes cut by the border (still convex) and small ones
+    pixelated_px: int = 40  # below this a rotated box's staircase edges lower its rectangularity
+    light_border_min_rel: float = 0.03  # a disc cut by the border: any flat piece of signal colour
     min_circularity: float = 0.8
     shape_test_min_px: int = 12  # below this, pixelisation decides the shape: tests are skipped
     ego_max_offset_m: float = 1.5
@@ -137,7 +137,7 @@ def _classify(rgb: np.ndarray, sig_hsv: np.ndarray, config: DetectConfig) -> np.
     (slow) colour conversion runs on the few coloured ones.
     """
     flat = rgb.reshape(-1, 3)
-    r, g, b = cv2.split(np.ascontiguousarray(rgb.reshape(-1, 1, 3)))
+    r, g, b = cv2.split(np.ascontiguousarray(rgb.reshape(-1, rgb.shape[-2], 3)))
     mx = cv2.max(cv2.max(r, g), b).ravel()
     chroma = cv2.subtract(mx, cv2.min(cv2.min(r, g), b).ravel()).ravel()
     dark = mx <= config.dark_max_val
@@ -171,14 +171,15 @@ def _open(mask: np.ndarray, px: int) -> np.ndarray:
     return m
 
 
-def _fill_lights(rgb, cls, boxes, hp: int, h: int, sig_hsv, config) -> tuple[np.ndarray, np.ndarray]:
-    """Give the pixels under each light disc (+1-px rim) back to what the disc hides.
+def _fill_lights(rgb, cls, boxes, hp: int, h: int, config) -> tuple[np.ndarray, np.ndarray]:
+    """Give the pixels under each light disc (+1-px rim) back to the objects the disc hides.
 
-    First every hidden pixel takes the colour of the nearest visible one (Euclidean distance
-    transform); then, for each object colour seen around the disc (the ego's black, each agent
-    colour), hidden pixels inside the convex hull of that colour's visible pixels take it, so a vehicle
-    passing under a disc is one box again rather than two halves around a white gap. ``boxes`` are the
-    light blobs' (r0, r1, c0, c1). Returns the filled image and its re-classified pixel classes.
+    For each object colour seen around a disc (the ego's black, each agent colour), the hidden pixels
+    inside the convex hull of that colour's visible pixels take it: a vehicle passing under a disc is
+    one box again rather than two halves. Hidden pixels outside every hull become background (what
+    lies there cannot be known; a hidden vehicle end is restored later from its track, see
+    ``track.complete_occluded``). ``boxes`` are the light blobs' (r0, r1, c0, c1). Returns the filled
+    image and its pixel classes, with no light class left.
     """
     out, out_cls = rgb.copy(), cls.copy()
     kernel = np.ones((3, 3), np.uint8)
@@ -186,43 +187,38 @@ def _fill_lights(rgb, cls, boxes, hp: int, h: int, sig_hsv, config) -> tuple[np.
     frame_top = (boxes[0] // hp) * hp
     top, bottom = np.maximum(boxes[0] - margin, frame_top), np.minimum(boxes[1] + margin, frame_top + h)
     left, right = np.maximum(boxes[2] - margin, 0), np.minimum(boxes[3] + margin, rgb.shape[1])
-    # only lights with an agent or the ego around them need their colours reconstructed
+    # only lights with an agent or the ego around them have anything to give back
     objects = cv2.integral(((cls == C_AGENT) | (cls == C_DARK)).view(np.uint8))
     near = objects[bottom, right] - objects[top, right] - objects[bottom, left] + objects[top, left] > 0
     for r0, r1, c0, c1 in zip(top[near], bottom[near], left[near], right[near]):
-        crop_cls = out_cls[r0:r1, c0:c1]
-        hidden = cv2.dilate(((crop_cls >= C_RED) & (crop_cls <= C_GREEN)).astype(np.uint8), kernel).astype(bool)
-        if hidden.all() or not hidden.any():
-            continue
-        crop = out[r0:r1, c0:c1]
-        seen_cls = np.where(hidden, C_NONE, crop_cls)
-        _, (ri, ci) = ndimage.distance_transform_edt(hidden, return_indices=True)
-        crop[hidden] = crop[ri[hidden], ci[hidden]]
+        crop, crop_cls = out[r0:r1, c0:c1], out_cls[r0:r1, c0:c1]
+        hidden = cv2.dilate(((crop_cls >= C_RED) & (crop_cls <= C_GREEN)).view(np.uint8), kernel).view(bool)
+        seen = ((crop_cls == C_AGENT) | (crop_cls == C_DARK)) & ~hidden
         packed = (crop[..., 0].astype(np.int32) << 16) | (crop[..., 1].astype(np.int32) << 8) | crop[..., 2]
-        objects_seen = (seen_cls == C_AGENT) | (seen_cls == C_DARK)
-        for colour in np.unique(packed[objects_seen]):
-            pts = np.argwhere(objects_seen & (packed == colour))
+        colours, first = np.unique(packed[seen], return_index=True)
+        kinds = crop_cls[seen][first]
+        crop_cls[hidden] = C_NONE
+        for colour, kind in zip(colours, kinds):
+            pts = np.argwhere(seen & (packed == colour))
             if len(pts) < 3:
                 continue
             hull = np.zeros(hidden.shape, np.uint8)
             cv2.fillConvexPoly(hull, cv2.convexHull(pts[:, ::-1].astype(np.int32)), 1)
-            inside = hidden & hull.astype(bool)
+            inside = hidden & hull.view(bool)
             crop[inside] = ((colour >> 16) & 255, (colour >> 8) & 255, colour & 255)
-        out_cls[r0:r1, c0:c1] = _classify(crop, sig_hsv, config)
+            crop_cls[inside] = kind
     out_cls[(out_cls >= C_RED) & (out_cls <= C_GREEN)] = C_NONE
     return out, out_cls
 
 
-def _blob_stats(labels: np.ndarray, hp: int, geo: Geometry, rgb: np.ndarray) -> dict:
+def _blob_stats(labels: np.ndarray, hp: int, geo: Geometry, rgb: np.ndarray, idx: np.ndarray) -> dict:
     """Per-blob moments, bounding box, principal-axis extents and colour, for every label present.
 
     Pixels are grouped by label with one stable (radix) sort, then summed with ``reduceat``: a handful
-    of passes over the labelled pixels, however many blobs there are. Geometry is in ego-frame metres.
+    of passes over the labelled pixels ``idx``, however many blobs there are. Geometry in ego-frame metres.
     """
     w = labels.shape[1]
-    flat = labels.ravel()
-    idx = np.flatnonzero(flat)
-    lab = flat[idx]
+    lab = labels.ravel()[idx]  # idx: the labelled pixels (flat indices), found once per mask
     order = np.argsort(lab.astype(np.uint16) if lab.size and lab.max() < 65536 else lab, kind="stable")
     idx, lab = idx[order], lab[order]
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]]) if lab.size else np.zeros(0, np.int64)
@@ -276,6 +272,7 @@ def _split_by_color(labels, n, stats, rgb, agent_colors, config) -> bool:
         if agent_colors is not None and len(agent_colors):
             assign = np.linalg.norm(pix[:, None, :] - agent_colors[None], axis=2).argmin(1)
         else:
+            cv2.setRNGSeed(int(lab))  # k-means++ seeding: same clip, same split
             crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
             _, assign, centres = cv2.kmeans(pix, 2, None, crit, 2, cv2.KMEANS_PP_CENTERS)
             assign = assign.ravel()
@@ -291,6 +288,24 @@ def _split_by_color(labels, n, stats, rgb, agent_colors, config) -> bool:
                 n += 1
                 split = True
     return split
+
+
+def _centre_cut_discs(st: dict, lights: np.ndarray, hp: int, geo: Geometry, config: DetectConfig) -> None:
+    """Centres of light discs cut by the border, in place, from the edge opposite the cut.
+
+    A cut disc's visible centroid slides as it enters, which would read as a slower ego; its far edge
+    sits one radius from the true centre (the rasterizer draws discs with an isotropic pixel radius).
+    """
+    r0, r1, c0, c1 = st["bbox"]
+    top, bottom = r0 % hp == 0, (r1 - 1) % hp == geo.height - 1
+    left, right = c0 == 0, c1 == geo.width
+    radius = config.light_diameter_m / 2 * min(geo.ppm_along, geo.ppm_across)
+    rows = np.where(top & ~bottom, (r1 - 1) % hp + 1 - radius, np.where(bottom & ~top, r0 % hp + radius, np.nan))
+    cols = np.where(left & ~right, c1 - radius, np.where(right & ~left, c0 + radius, np.nan))
+    x, y = geo.to_metres(rows, cols)
+    fix_x, fix_y = lights & np.isfinite(x), lights & np.isfinite(y)
+    st["x"] = np.where(fix_x, x, st["x"])
+    st["y"] = np.where(fix_y, y, st["y"])
 
 
 def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = None, where: str = "<clip>") -> dict:
@@ -321,19 +336,22 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
     light = (cls >= C_RED) & (cls <= C_GREEN)
     filled, fcls = tall, cls
     if light.any():
-        n, lab = cv2.connectedComponents(_open(light, config.open_px), connectivity=8)
-        st = _blob_stats(lab, hp, geo, tall)
-        votes = np.bincount(lab.ravel() * 4 + cls.ravel() * light.ravel(), minlength=4 * n).reshape(n, 4)
+        mask = _open(light, config.open_px)
+        n, lab = cv2.connectedComponents(mask, connectivity=8)
+        idx = np.flatnonzero(mask)
+        st = _blob_stats(lab, hp, geo, tall, idx)
+        votes = np.bincount(lab.ravel()[idx] * 4 + cls.ravel()[idx], minlength=4 * n).reshape(n, 4)
         st["state"] = votes[st["label"], 1:].argmax(1) + 1
         passes.append(("light", st))
-        filled, fcls = _fill_lights(tall, cls, st["bbox"], hp, h, sig_hsv, config)
+        filled, fcls = _fill_lights(tall, cls, st["bbox"], hp, h, config)
         near_light = np.flatnonzero(cv2.dilate(light.view(np.uint8), np.ones((3, 3), np.uint8)))
     else:
         near_light = np.zeros(0, np.int64)
     for kind, c in (("ego", C_DARK), ("agent", C_AGENT)):
-        n, lab = cv2.connectedComponents(_open(fcls == c, config.open_px), connectivity=8)
+        mask = _open(fcls == c, config.open_px)
+        n, lab = cv2.connectedComponents(mask, connectivity=8)
         if n > 1:
-            passes.append((kind, (lab, n)))
+            passes.append((kind, (lab, n, np.flatnonzero(mask))))
 
     agent_colors = None
     if meta.get("agent_colors"):
@@ -345,10 +363,10 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
     noise = 0
     for kind, st in passes:
         if kind != "light":
-            lab, n = st
-            st = _blob_stats(lab, hp, geo, filled)
+            lab, n, idx = st
+            st = _blob_stats(lab, hp, geo, filled, idx)
             if kind == "agent" and _split_by_color(lab, n, st, filled, agent_colors, config):
-                st = _blob_stats(lab, hp, geo, filled)
+                st = _blob_stats(lab, hp, geo, filled, idx)
             touched = np.zeros(int(lab.max()) + 1, bool)
             touched[lab.ravel()[near_light]] = True
             st["occluded"] = touched[st["label"]]
@@ -358,7 +376,7 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
         noise += int(np.count_nonzero(~keep))
         if not keep.any():
             continue
-        st = {k: (v[keep] if k != "bbox" else None) for k, v in st.items()}
+        st = {k: (tuple(b[keep] for b in v) if k == "bbox" else v[keep]) for k, v in st.items()}
         frame, border, cnt = st["frame"], st["border"], st["cnt"]
         area = cnt * px_area
         l1, l2 = st["l1"], st["l2"]
@@ -370,9 +388,11 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
         small = cnt < config.shape_test_min_px
         if kind == "light":
             lo, hi = config.light_area_rel[0] * disc, config.light_area_rel[1] * disc
-            ok = (area <= hi) & np.where(border, area >= config.light_border_min_rel * disc,
-                                         (area >= lo) & (small | (circ >= config.min_circularity)))
+            ok = (area <= hi) & (st["color_std"] <= config.max_color_std) & np.where(
+                border, area >= config.light_border_min_rel * disc,
+                (area >= lo) & (small | (circ >= config.min_circularity)))
             cat = np.where(ok, LIGHT, UNKNOWN)
+            _centre_cut_discs(st, cat == LIGHT, hp, geo, config)
         elif kind == "ego":
             dist = np.hypot(st["x"], st["y"])
             cand = (dist <= config.ego_max_offset_m) & (area >= config.ego_area_m2[0]) & (area <= config.ego_area_m2[1])
@@ -382,7 +402,8 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
             cat[sel[np.r_[True, frame[sel][1:] != frame[sel][:-1]]] if sel.size else sel] = EGO
         else:
             lo, hi = config.agent_area_m2
-            shape = small | (rect >= np.where(border, config.min_rectangularity_cut, config.min_rectangularity))
+            loose = border | (cnt < config.pixelated_px)  # cut boxes, and small boxes where pixels show
+            shape = small | (rect >= np.where(loose, config.min_rectangularity_loose, config.min_rectangularity))
             flat = st["color_std"] <= np.where(small, config.max_color_std_small, config.max_color_std)
             cat = np.where((area <= hi) & (area >= lo) & shape & flat, AGENT, UNKNOWN)
         out["frame"].append(frame)

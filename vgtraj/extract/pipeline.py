@@ -43,7 +43,9 @@ def extract_clip(clip: Clip, config: ExtractConfig | None = None) -> ExtractResu
     ids = track(det, cfg.track)
     complete_occluded(det, ids)
     dt = 1.0 / float(meta.get("fps") or 10.0)
-    dyn = relative_dynamics(det["frame"], ids, det["x"], det["y"], dt, cfg.dynamics, reliable=~det["touches_border"])
+    # centres of boxes cut by the border slide; cut light discs were re-centred by the detector
+    reliable = ~det["touches_border"] | (det["category"] == LIGHT)
+    dyn = relative_dynamics(det["frame"], ids, det["x"], det["y"], dt, cfg.dynamics, reliable=reliable)
     ego = det["category"] == EGO
     for k in dyn:  # the ego is the origin: zero relative motion by definition
         dyn[k][ego] = 0.0

@@ -9,7 +9,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from vgtraj.errors import InputError, VgtrajError
-from vgtraj.shards import expand_shards, iter_clips
+from vgtraj.shards import decode_sample, expand_shards, iter_clips
+from vgtraj.shards.reader import _samples  # raw samples, so one bad clip does not end its shard
 
 log = logging.getLogger(__name__)
 COUNT_KEYS = ("clips", "frames", "detections", "ego", "agent", "light", "unknown", "noise_blobs", "skipped")
@@ -22,12 +23,13 @@ def _extract_shard(path: str, out_dir: str) -> dict:
     counts = dict.fromkeys(COUNT_KEYS, 0)
     counts["errors"] = []
     try:
-        for clip in iter_clips(path):
+        for sample in _samples(path):
             try:
+                clip = decode_sample(sample, path)
                 result = extract_clip(clip)
             except InputError as exc:
                 counts["skipped"] += 1
-                counts["errors"].append(f"{path} [clip {clip.key}]: {exc.problem}")
+                counts["errors"].append(f"{path} [clip {sample.get('__key__')}]: {exc.problem}")
                 continue
             write_tables(result, out_dir)
             counts["clips"] += 1

@@ -15,19 +15,23 @@ from pathlib import Path
 import lightning as L
 import torch
 
+from vgtraj.errors import VgtrajError
+
 log = logging.getLogger(__name__)
 
 
 class SceneStatsEval(L.Callback):
-    """Args:
-    real: real shards (files, folders, globs); default: the data module's ``shard_paths``.
-    every: evaluate every this many iterations (``trainer.global_step``); 0 disables.
-    num_clips: generated clips per evaluation (the paper compares 80 generated with 120 real).
-    seconds: length of each generated clip.
-    max_real_clips: cap on real clips read for the cached statistics.
-    config: evaluation config with the fixed bins (default ``conf/eval/default.yaml``).
-    seed: base seed of the generated clips (the same clips at every evaluation, so curves are smooth).
-    save_dir: where figures go (default ``<default_root_dir>/eval``).
+    """Scene statistics of G_ema clips against the real ones, every ``every`` iterations.
+
+    Args:
+        real: real shards (files, folders, globs); default: the data module's ``shard_paths``.
+        every: evaluate every this many iterations (``trainer.global_step``); 0 disables.
+        num_clips: generated clips per evaluation (the paper compares 80 generated with 120 real).
+        seconds: length of each generated clip.
+        max_real_clips: cap on real clips read for the cached statistics.
+        config: evaluation config with the fixed bins (default ``conf/eval/default.yaml``).
+        seed: base seed of the generated clips (the same clips at every evaluation, so curves are smooth).
+        save_dir: where figures go (default ``<default_root_dir>/eval``).
     """
 
     def __init__(
@@ -42,20 +46,14 @@ class SceneStatsEval(L.Callback):
         save_dir: str | None = None,
     ):
         self.real, self.every, self.num_clips, self.seconds = real, every, num_clips, seconds
-        self.max_real_clips, self.config_path, self.seed, self.save_dir = (
-            max_real_clips,
-            config,
-            seed,
-            save_dir,
-        )
+        self.max_real_clips, self.config_path = max_real_clips, config
+        self.seed, self.save_dir = seed, save_dir
         self._real = None
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
         step = trainer.global_step
         if self.every <= 0 or step == 0 or step % self.every or not trainer.is_global_zero:
             return
-        from vgtraj.errors import VgtrajError
-
         try:
             self.evaluate(trainer, pl_module)
         except VgtrajError as exc:  # e.g. nothing extractable yet: training goes on, the reason is logged
@@ -65,22 +63,17 @@ class SceneStatsEval(L.Callback):
         if self._real is None:
             from itertools import islice
 
-            from vgtraj.metrics.evaluate import Side, extract_clips
-            from vgtraj.metrics.scene_stats import compute_stats
+            from vgtraj.metrics.evaluate import side_from_clips
             from vgtraj.shards import iter_clips
 
             specs = self.real or getattr(trainer.datamodule, "shard_paths", None)
             if not specs:
-                raise ValueError("SceneStatsEval needs real= shards (the data module exposes no shard_paths)")
+                raise VgtrajError(
+                    "SceneStatsEval needs real= shards (the data module exposes no shard_paths)"
+                )
+            specs = [specs] if isinstance(specs, str) else list(specs)
             clips = islice(iter_clips(specs), self.max_real_clips)
-            tracks, lights, frames, _, skipped = extract_clips(clips, "real", 0, progress=False)
-            self._real = Side(
-                "real",
-                compute_stats(tracks, lights, frames, params),
-                [str(s) for s in specs],
-                skipped=skipped,
-                num_clips=len(frames),
-            )
+            self._real = side_from_clips(clips, "real", params, [str(s) for s in specs], 0, progress=False)
         return self._real
 
     def generated_clips(self, pl_module) -> list:
@@ -116,22 +109,15 @@ class SceneStatsEval(L.Callback):
         import matplotlib.pyplot as plt
 
         from vgtraj.metrics.divergence import load_config
-        from vgtraj.metrics.evaluate import Side, extract_clips, score, wandb_payload
-        from vgtraj.metrics.scene_stats import StatsParams, compute_stats
+        from vgtraj.metrics.evaluate import score, side_from_clips, wandb_payload
+        from vgtraj.metrics.scene_stats import StatsParams
         from vgtraj.report.plots import eval_figures
 
         config = load_config(self.config_path)
         params = StatsParams.from_config(config)
         real = self._real_side(trainer, params)
-        tracks, lights, frames, _, skipped = extract_clips(
-            self.generated_clips(pl_module), "generated", 0, progress=False
-        )
-        gen = Side(
-            "generated",
-            compute_stats(tracks, lights, frames, params),
-            ["G_ema"],
-            skipped=skipped,
-            num_clips=len(frames),
+        gen = side_from_clips(
+            self.generated_clips(pl_module), "generated", params, ["G_ema"], 0, progress=False
         )
         result, pdfs = score(real, gen, config)
         step = trainer.global_step

@@ -7,6 +7,8 @@
   ``bootstrap`` times: its median is ``jsd_floor`` and its quantiles ``jsd_floor_interval``. Halves hold
   half the data, so the floor slightly overstates the noise of a full-size comparison; it is a floor to
   beat, not an exact null. ``jsd_interval`` resamples the clips of both sets with replacement.
+- ``likelihood`` follows the WOSAC recipe on the same bins: exp(mean log p) of the real values under the
+  generated histogram (pseudocount 0.1); 1 is perfect, higher is better (unlike the divergences).
 - A feature without samples on one side gives ``null`` and a ``reason``, never NaN.
 """
 
@@ -46,11 +48,20 @@ def bin_edges(spec: dict) -> np.ndarray:
     return np.linspace(float(spec["lo"]), float(spec["hi"]), int(spec["bins"]) + 1)
 
 
+def bin_index(values: np.ndarray, spec: dict) -> np.ndarray:
+    """The fixed bin of every value; out-of-range values go to the end bins."""
+    return np.clip(np.searchsorted(bin_edges(spec), values, side="right") - 1, 0, int(spec["bins"]) - 1)
+
+
 def histogram(values: np.ndarray, spec: dict) -> np.ndarray:
     """Counts on the feature's fixed bins, out-of-range values clipped into the end bins."""
-    edges = bin_edges(spec)
-    idx = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, len(edges) - 2)
-    return np.bincount(idx, minlength=len(edges) - 1).astype(np.float64)
+    return np.bincount(bin_index(values, spec), minlength=int(spec["bins"])).astype(np.float64)
+
+
+def likelihood(real: np.ndarray, generated: np.ndarray, spec: dict, pseudocount: float = 0.1) -> float:
+    """WOSAC-style score: exp(mean log-probability of each real value's bin under the generated histogram)."""
+    p = histogram(generated, spec) + pseudocount
+    return float(np.exp(np.mean(np.log(p[bin_index(real, spec)] / p.sum()))))
 
 
 def jsd(p: np.ndarray, q: np.ndarray, base: float = 2.0) -> float:
@@ -62,10 +73,8 @@ def _clip_histograms(stats: SceneStats, name: str, spec: dict) -> tuple[np.ndarr
     """[clips, bins] counts per clip, and the clip index of every sample."""
     code = {k: i for i, k in enumerate(stats.clips)}
     sample_clip = np.array([code[c] for c in stats.sample_clips[name]], np.int64)
-    edges = bin_edges(spec)
-    idx = np.clip(np.searchsorted(edges, stats.samples[name], side="right") - 1, 0, len(edges) - 2)
-    hist = np.zeros((len(stats.clips), len(edges) - 1))
-    np.add.at(hist, (sample_clip, idx), 1.0)
+    hist = np.zeros((len(stats.clips), int(spec["bins"])))
+    np.add.at(hist, (sample_clip, bin_index(stats.samples[name], spec)), 1.0)
     return hist, sample_clip
 
 
@@ -94,6 +103,7 @@ def compare_feature(
         "jsd": None,
         "w1": None,
         "ks": None,
+        "likelihood": None,
         "jsd_interval": None,
         "jsd_floor": None,
         "jsd_floor_interval": None,
@@ -133,6 +143,7 @@ def compare_feature(
     out["jsd"] = jsd(histogram(r, spec), histogram(g, spec), base)
     out["w1"] = float(wasserstein_distance(r, g))
     out["ks"] = float(ks_2samp(r, g).statistic)
+    out["likelihood"] = likelihood(r, g, spec)
     if reps > 0:
         out["jsd_interval"] = _bootstrap_jsd(real, gen, name, spec, base, reps, q, rng)
     if out["jsd_floor_interval"] is not None:

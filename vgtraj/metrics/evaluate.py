@@ -48,9 +48,16 @@ def concat_columns(tables: list[dict]) -> dict[str, np.ndarray]:
 def extract_clips(clips, label: str, num_previews: int = 8, progress: bool = True):
     """Run the extraction on every clip: (tracks, lights, frames per clip, preview clips, skipped)."""
     from vgtraj.extract import extract_clip
+    from vgtraj.shards import Clip
 
     tracks, lights, frames, previews, skipped = [], [], {}, [], 0
     for clip in tqdm(clips, desc=f"extract {label}", unit="clip", disable=not progress, leave=False):
+        if clip.key in frames:  # the same key in two shards: statistics group by clip, keep them apart
+            n = sum(k.split("#")[0] == clip.key for k in frames)
+            log.warning(
+                "%s clip key %s appears more than once; counting it as %s#%d", label, clip.key, clip.key, n
+            )
+            clip = Clip(f"{clip.key}#{n}", clip.frames, clip.meta, clip.truth)
         try:
             result = extract_clip(clip)
         except VgtrajError as exc:
@@ -77,13 +84,18 @@ def load_side(specs, label: str, params: StatsParams, num_previews: int = 8, pro
         stats = compute_stats(tracks, lights, None, params)
         return Side(label, stats, specs, num_clips=len(stats.clips))
     paths = expand_shards(specs)
-    tracks, lights, frames, previews, skipped = extract_clips(
-        iter_clips(paths), label, num_previews, progress
-    )
+    return side_from_clips(iter_clips(paths), label, params, paths, num_previews, progress)
+
+
+def side_from_clips(
+    clips, label: str, params: StatsParams, sources: list[str], num_previews: int = 8, progress: bool = True
+) -> Side:
+    """Extract every clip and reduce the tracks to statistics; at least one clip must be usable."""
+    tracks, lights, frames, previews, skipped = extract_clips(clips, label, num_previews, progress)
     if not frames:
-        raise VgtrajError(f"no {label} clip could be evaluated in {', '.join(specs)} ({skipped} skipped)")
+        raise VgtrajError(f"no {label} clip could be evaluated in {', '.join(sources)} ({skipped} skipped)")
     stats = compute_stats(tracks, lights, frames, params)
-    return Side(label, stats, paths, previews, skipped, len(frames))
+    return Side(label, stats, list(sources), previews, skipped, len(frames))
 
 
 def generate_clips(ckpt: str, num: int, seconds: float | None, seed: int, out_dir: Path) -> list[str]:
@@ -125,7 +137,7 @@ def wandb_payload(result: dict, pdfs: dict, figures: dict, prefix: str = "eval")
 
     payload = {f"{prefix}/mean_jsd": result["mean_jsd"], f"{prefix}/mean_jsd_floor": result["mean_jsd_floor"]}
     for name, f in result["features"].items():
-        for key in ("jsd", "jsd_floor", "w1", "w1_floor", "ks"):
+        for key in ("jsd", "jsd_floor", "w1", "w1_floor", "ks", "likelihood"):
             if f[key] is not None:
                 payload[f"{prefix}/{name}/{key}"] = f[key]
     for side, values in result.get("safety", {}).items():
@@ -205,7 +217,7 @@ def evaluate(
     }
     for label, gif in previews.items():
         if gif:
-            (out / f"preview_{label}.gif").write_bytes(gif)
+            atomic_write(out / f"preview_{label}.gif", gif)
     atomic_write(out / "summary.md", summary_table(result, config) + "\n")
     result["wandb"] = _log_run(result, pdfs, figures, out, wandb_mode, wandb_group, wandb_run)
     atomic_write(out / "metrics.json", json.dumps(result, indent=1, default=str))
@@ -246,15 +258,19 @@ def _log_run(result, pdfs, figures, out: Path, mode, group, run) -> dict:
 
     own = run is None
     if own:
-        run = wandb.init(
-            project=os.environ.get("WANDB_PROJECT", "vgtraj"),
-            job_type="eval",
-            mode=mode,
-            dir=str(out),
-            group=group,
-            config={"inputs": result["inputs"]},
-            reinit="finish_previous",
-        )
+        try:
+            run = wandb.init(
+                project=os.environ.get("WANDB_PROJECT", "vgtraj"),
+                job_type="eval",
+                mode=mode,
+                dir=str(out),
+                group=group,
+                config={"inputs": result["inputs"]},
+                reinit="finish_previous",
+            )
+        except (wandb.errors.Error, ValueError, OSError) as exc:  # e.g. online without credentials
+            log.warning("W&B logging skipped (%s); use --wandb offline and `wandb sync` later", exc)
+            return {"mode": mode, "error": str(exc)}
     run.log(wandb_payload(result, pdfs, figures))
     run.summary.update({"mean_jsd": result["mean_jsd"], "mean_jsd_floor": result["mean_jsd_floor"]})
     info = {"mode": mode, "run_id": run.id, "dir": str(getattr(run, "dir", out))}

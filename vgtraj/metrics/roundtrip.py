@@ -14,7 +14,8 @@ detection is a false positive of the class its size suggests (under 1.2 x 1.2 m 
 (``MOTAccumulator`` fed our own squared-distance matrix: its ``iou_matrix`` fails under NumPy 2 in
 1.4.0 and is not needed). Speed and acceleration errors compare the detected track's relative speed /
 acceleration with the same Savitzky-Golay dynamics applied to the ground-truth positions (same time
-base), over matched pairs.
+base), over matched pairs. ``ego_speed_rmse_mps`` checks the lights table's ego-speed estimate against
+the ego's true speed (same smoothing of its world positions) in every frame with a light.
 """
 
 from __future__ import annotations
@@ -71,8 +72,10 @@ class RoundTrip:
         self.light_hits = self.light_scored = self.light_correct = 0
         self.keep_failures = failures
         self.failures: list[dict] = []  # (clip key, frame, kind, x, y) for strips
+        self.ego_speed_err: list[float] = []
 
-    def add(self, clip, result) -> None:
+    def add(self, clip, result, ego_speed: np.ndarray | None = None) -> None:
+        """Score one clip; ``ego_speed`` (m/s per frame, optional) checks the lights-based estimate."""
         import motmetrics as mm
 
         truth, meta = clip.truth, clip.meta
@@ -121,6 +124,10 @@ class RoundTrip:
         for c in CLASSES:
             self.stats[c].accumulators.append((clip.key, accs[c]))
         self._lights(truth, result, meta)
+        if ego_speed is not None and len(result.lights["frame"]):
+            est = result.lights["ego_speed"]
+            ok = np.isfinite(est)
+            self.ego_speed_err.extend((est[ok] - ego_speed[result.lights["frame"][ok]]).tolist())
 
     def _match(self, gt, g, det, d):
         """Hungarian on centre distance; returns matched (gt row, det row) pairs and unmatched det rows."""
@@ -184,6 +191,8 @@ class RoundTrip:
         out = {"clips": self.clips, "frames": self.frames, **out}
         out["light_state_acc"] = (self.light_correct / self.light_hits) if self.light_hits else None
         out["light_recall"] = (self.light_hits / self.light_scored) if self.light_scored else None
+        err = self.ego_speed_err
+        out["ego_speed_rmse_mps"] = float(np.sqrt(np.mean(np.square(err)))) if err else None
         out["by_type"] = {c: self._figures(c) for c in ("pedestrian", "cyclist", "ego")}
         out["gate_m"] = self.gate
         return out
@@ -300,7 +309,7 @@ def run_roundtrip(inputs, config="paper", gate_m: float = 1.0, seed: int = 0, fa
         clip = renderer.render(0, renderer.num_frames, seed, whole_scene=True)
         result = extract_clip(clip, extract_config)
         before = len(rt.failures)
-        rt.add(clip, result)
+        rt.add(clip, result, _ego_speed(renderer, 1.0 / cfg.fps))
         if failures_dir and len(rt.failures) > before:
             kept[clip.key] = clip
     summary = rt.summary()
@@ -308,3 +317,10 @@ def run_roundtrip(inputs, config="paper", gate_m: float = 1.0, seed: int = 0, fa
         paths = save_failure_strips(rt.failures, kept, failures_dir)
         summary["failure_strips"] = [str(p) for p in paths]
     return summary
+
+
+def _ego_speed(renderer, dt: float) -> np.ndarray:
+    """True ego speed per (resampled) frame, from its world positions with the extraction's smoothing."""
+    n = len(renderer.ego_x)
+    dyn = relative_dynamics(np.arange(n), np.zeros(n, int), renderer.ego_x, renderer.ego_y, dt)
+    return dyn["rel_speed"]

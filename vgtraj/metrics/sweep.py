@@ -134,7 +134,9 @@ def varying(trials: list[dict]) -> list[str]:
 
 
 def trial_name(index: int, params: dict, keys: list[str]) -> str:
-    label = "-".join(Path(str(params[k])).stem for k in keys)[:60]
+    from vgtraj.report.plots import short_label
+
+    label = "-".join(short_label(params[k]) for k in keys).replace("/", "_")[:60]
     return f"{index:02d}-{label}" if label else f"{index:02d}"
 
 

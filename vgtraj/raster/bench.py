@@ -1,8 +1,8 @@
 """`vgtraj bench raster`: render every window of some scenes in this one process, report frames/s.
 
 Scene loading is not timed (it is the sources' cost); per-scene setup (resampling, lane culling, map
-tiles) is, as in a real build. Medians of ``runs`` runs; the CPU-time rate is given too because wall
-time on a shared machine mostly measures the neighbours.
+tiles) is, as in a real build. Medians of ``runs`` runs; the CPU-time rate and the best run are given
+too because wall time on a shared machine mostly measures the neighbours.
 """
 
 from __future__ import annotations
@@ -67,6 +67,7 @@ def bench_raster(config: RasterConfig, scenes=None, runs: int = 5) -> dict:
         "frames_per_s": round(n_frames / med_wall, 1),
         "clips_per_s": round(n_clips / med_wall, 2),
         "frames_per_cpu_s": round(n_frames / med_cpu, 1),
+        "frames_per_s_best": round(n_frames / min(wall), 1),
         "height": config.height,
         "width": config.width,
         "scenes": len(scenarios),

@@ -53,6 +53,11 @@ def build_dataset(inputs, out, config: RasterConfig, *, workers: int = 1, max_cl
               "files": [[f, os.path.getsize(f)] for f in mine], "version": PLAN_VERSION}
     plan = _load_or_make_plan(out / f"plan{tag}.json", params, mine, config, share, seed, workers, progress)
     entries = plan["clips"]
+    if not entries:
+        c = plan["counts"]
+        raise VgtrajError(f"no clips to build: {c['scenarios']} scenes read ({c['skipped']} bad), {c['windows']} windows; "
+                          f"lower --min-seconds or check the inputs" + (f" (first error: {c['errors'][0]})"
+                                                                         if c["errors"] else ""))
     shards = [entries[i:i + clips_per_shard] for i in range(0, len(entries), clips_per_shard)]
     names = [f"clips{tag}-{k:06d}.tar" for k in range(len(shards))]
     stats_dir = out / ".stats"

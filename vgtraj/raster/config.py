@@ -42,7 +42,7 @@ class RasterConfig:
     light_diameter_m: float = 2.0
     turn_threshold_deg: float = 30.0  # ego heading change over a window that makes it "turning"
     turn_fraction: float = 0.4  # target share of turning clips (None/negative: keep the natural mix)
-    map_supersample: int = 4  # static map canvas resolution, x output resolution (nearest sampling)
+    map_supersample: int = 2  # map canvas resolution x output resolution: lane edges within 1/(2*this) px
     map_tile_m: float = 64.0  # ego travel covered by one static map canvas before a new one is drawn
     lane_types: list[str] | None = None  # draw only these Scenario.lane_types (None: every map feature)
     palette: dict[str, list[int]] = field(default_factory=lambda: {k: list(v) for k, v in DEFAULT_PALETTE.items()})

@@ -7,12 +7,17 @@ Why it is fast (>= 10k frames/s at 96x54 on real Waymo scenes, every map feature
   one ``cv2.warpAffine`` with nearest sampling, which equals point-sampling the lanes at the pixel
   centres to within 1/supersample px and never invents colours. Lane polylines are simplified once per
   scene (thick cv2 lines overdraw a round joint at every vertex).
-* Agents and lights are transformed and culled for the whole clip at once with numpy; only boxes that
-  touch the frame reach ``cv2.fillConvexPoly`` (fixed-point vertices, ``SHIFT`` fractional bits, so a
-  box moving 0.1 px per frame moves by 0.1 px, not in 1-px jumps).
+* Agents and lights are transformed, culled and scan-converted for the whole clip at once with numpy
+  (``vgtraj.raster.spans``) and written into one label image, which becomes RGB in a single palette
+  lookup. Geometry stays in floating point until the pixel-centre test, so a box creeping 0.1 px per
+  frame moves its edges when they cross pixel centres, never in jittering 1-px jumps; OpenCV's own
+  fills were not used because they also paint every pixel an edge touches (~1 px too large, and the
+  excess depends on the sub-pixel phase).
 
 Geometry follows ``vgtraj.shards.clip``: col = W/2 - y*ppm_across, row = H/2 - x*ppm_along, pixel (r, c)
-covers [c, c+1) x [r, r+1). A pixel takes a box's colour when its centre lies inside the box.
+covers [c, c+1) x [r, r+1). A pixel takes a box's colour when its centre lies inside the box; later
+boxes cover earlier ones, the ego covers other agents and lights cover everything. ``agent_visible`` is
+the share of the box's area inside the frame (occlusion by other boxes or lights is not subtracted).
 ``agent_px_angle`` is the box heading in the image, counter-clockwise from the +column axis with rows
 pointing down (an agent facing the ego's way has pi/2); ``agent_px_length/width`` are the box sides in
 pixels.
@@ -32,7 +37,7 @@ from vgtraj.raster.spans import disc_spans, paint_spans, quad_spans
 from vgtraj.scenario import Scenario
 from vgtraj.shards.clip import Clip
 
-SHIFT = 8  # fractional bits of cv2 vertex coordinates
+SHIFT = 8  # fractional bits of cv2 vertex coordinates (lane polylines on the map canvas)
 _ONE = float(1 << SHIFT)
 BACKGROUND, LANE, EGO, RED, YELLOW, GREEN = range(6)  # labels; agents get FIRST_AGENT + k
 FIRST_AGENT = 6
@@ -48,6 +53,7 @@ class SceneRenderer:
         self.source_dt = scenario.dt
         self.scene = sc = resample(scenario, config.fps)
         self.ego_x, self.ego_y, self.ego_h, self.ego_valid = ego_track(sc)
+        self.agent_radius = 0.5 * np.hypot(sc.length.max(1), sc.width.max(1))  # for culling: largest box
         h, w = config.height, config.width
         self.half_along, self.half_across = h / 2 / config.ppm_along, w / 2 / config.ppm_across
         self.scale = max(config.ppm_along, config.ppm_across) * config.map_supersample  # canvas px per m
@@ -70,22 +76,20 @@ class SceneRenderer:
         """
         keep = self.config.lane_types
         lanes = [p for p, kind in zip(sc.lanes, sc.lane_types) if len(p) and (keep is None or kind in keep)]
-        self.lane_points, self.lane_starts, self.lane_ends, self.lane_boxes = _pack(lanes)
-        if not lanes:
-            return
+        points, starts, ends, box = _pack(lanes)
         reach = self.margin + self.config.lane_width_m
-        box = self.lane_boxes
         near = ((box[:, 0] <= self.ego_x.max() + reach) & (box[:, 2] >= self.ego_x.min() - reach)
                 & (box[:, 1] <= self.ego_y.max() + reach) & (box[:, 3] >= self.ego_y.min() - reach))
         origin = np.array([self.ego_x[0], self.ego_y[0]])
+        local = (points - origin).astype(np.float32)  # relative: float32 world coordinates lose millimetres
         eps = 0.5 / self.scale
         simple = []
         for i in np.flatnonzero(near):
-            p = lanes[i].astype(np.float64) - origin  # float32 world coordinates would lose millimetres
-            if len(p) > 2:
-                p = cv2.approxPolyDP(p.astype(np.float32).reshape(-1, 1, 2), eps, False).reshape(-1, 2)
-            simple.append(p + origin)
+            p = local[starts[i]:ends[i]]
+            simple.append(cv2.approxPolyDP(p.reshape(-1, 1, 2), eps, False).reshape(-1, 2) if len(p) > 2 else p)
         self.lane_points, self.lane_starts, self.lane_ends, self.lane_boxes = _pack(simple)
+        self.lane_points += origin
+        self.lane_boxes += np.tile(origin, 2)
 
     def _canvas(self, tile: int) -> tuple[np.ndarray, float, float]:
         """Label canvas (background 0, lane 1) of one tile and its world origin (x0, y_top)."""
@@ -119,7 +123,9 @@ class SceneRenderer:
         cfg = self.config
         h, w, s = cfg.height, cfg.width, self.scale
         tile_of = np.searchsorted(self.tiles, frames, side="right") - 1
-        origin = np.array([self._canvas(int(k))[1:] for k in range(tile_of[0], tile_of[-1] + 1)])[tile_of - tile_of[0]]
+        first = int(tile_of[0])
+        canvases = [self._canvas(k) for k in range(first, int(tile_of[-1]) + 1)]
+        origin = np.array([c[1:] for c in canvases])[tile_of - first]
         c, sn = np.cos(self.ego_h[frames]), np.sin(self.ego_h[frames])
         # destination pixel (j, i) has its centre at ego-frame x = (h/2 - 0.5 - i)/ppm_along,
         # y = (w/2 - 0.5 - j)/ppm_across; world X = ex + c*x - sn*y, Y = ey + sn*x + c*y;
@@ -133,9 +139,8 @@ class SceneRenderer:
         m[:, 1, 2] = s * (origin[:, 1] - self.ego_y[frames] - sn * x_c - c * y_c) - 0.5
         flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
         codes = np.empty((len(frames) * h, w), np.uint8)
-        for k in range(len(frames)):
-            canvas = self._canvas(int(tile_of[k]))[0]
-            cv2.warpAffine(canvas, m[k], (w, h), dst=codes[k * h:(k + 1) * h], flags=flags,
+        for k, tile in enumerate((tile_of - first).tolist()):
+            cv2.warpAffine(canvases[tile][0], m[k], (w, h), dst=codes[k * h:(k + 1) * h], flags=flags,
                            borderMode=cv2.BORDER_CONSTANT, borderValue=BACKGROUND)
         return codes
 
@@ -200,27 +205,30 @@ class SceneRenderer:
     def _agents(self, frames: np.ndarray) -> dict:
         """Every (frame, agent) whose box touches the frame, with ego-frame and pixel geometry."""
         cfg, sc = self.config, self.scene
-        ex, ey, eh = self.ego_x[frames], self.ego_y[frames], self.ego_h[frames]
+        sl = slice(int(frames[0]), int(frames[-1]) + 1)  # windows are contiguous: views, not copies
+        ex, ey, eh = self.ego_x[sl], self.ego_y[sl], self.ego_h[sl]
         c, s = np.cos(eh), np.sin(eh)
-        dx, dy = sc.x[:, frames] - ex, sc.y[:, frames] - ey
+        dx, dy = sc.x[:, sl] - ex, sc.y[:, sl] - ey
         xe, ye = c * dx + s * dy, -s * dx + c * dy
-        radius = 0.5 * np.hypot(sc.length[:, frames], sc.width[:, frames])
-        cand = sc.valid[:, frames] & (np.abs(xe) <= self.half_along + radius) & (np.abs(ye) <= self.half_across + radius)
+        reach_a = self.half_along + self.agent_radius[:, None]
+        reach_c = self.half_across + self.agent_radius[:, None]
+        cand = sc.valid[:, sl] & (np.abs(xe) <= reach_a) & (np.abs(ye) <= reach_c)
         cand[sc.ego] = True  # the ego is always drawn (its pose is the camera's)
         ai, fi = np.nonzero(cand)
         is_ego = ai == sc.ego
         # ego last within each frame so it is never hidden by an overlapping box
         order = np.lexsort((is_ego, fi))
         ai, fi, is_ego = ai[order], fi[order], is_ego[order]
+        sf = fi + sl.start  # scene frame of each pair
         gx = np.where(is_ego, 0.0, xe[ai, fi])
         gy = np.where(is_ego, 0.0, ye[ai, fi])
-        gh = np.where(is_ego, 0.0, wrap_angle(sc.heading[ai, frames[fi]] - eh[fi]))
-        length = sc.length[ai, frames[fi]].astype(np.float64)
-        width = sc.width[ai, frames[fi]].astype(np.float64)
-        hold = is_ego & ~sc.valid[sc.ego, frames[fi]]  # interpolated ego frame: reuse a valid ego size
+        gh = np.where(is_ego, 0.0, wrap_angle(sc.heading[ai, sf] - eh[fi]))
+        length = sc.length[ai, sf].astype(np.float64)
+        width = sc.width[ai, sf].astype(np.float64)
+        hold = is_ego & ~sc.valid[sc.ego, sf]  # interpolated ego frame: reuse a valid ego size
         if hold.any():
             valid_sizes = np.flatnonzero(sc.valid[sc.ego])
-            near = valid_sizes[np.abs(valid_sizes[None, :] - frames[fi][hold][:, None]).argmin(1)]
+            near = valid_sizes[np.abs(valid_sizes[None, :] - sf[hold][:, None]).argmin(1)]
             length[hold], width[hold] = sc.length[sc.ego, near], sc.width[sc.ego, near]
         ch, sh = np.cos(gh), np.sin(gh)
         sx = np.array([1, 1, -1, -1])[None, :] * (length / 2)[:, None]
@@ -307,56 +315,59 @@ def _pack(lanes: list[np.ndarray]):
 
 
 def _tile_frames(x: np.ndarray, y: np.ndarray, size: float) -> np.ndarray:
-    """Frame indices where a new map tile starts (plus the end): each tile's ego path fits ``size``."""
-    starts = [0]
-    lo_x = hi_x = x[0]
-    lo_y = hi_y = y[0]
-    for f in range(1, len(x)):
-        lo_x, hi_x, lo_y, hi_y = min(lo_x, x[f]), max(hi_x, x[f]), min(lo_y, y[f]), max(hi_y, y[f])
-        if hi_x - lo_x > size or hi_y - lo_y > size:
-            starts.append(f)
-            lo_x = hi_x = x[f]
-            lo_y = hi_y = y[f]
-    return np.array(starts + [len(x)])
+    """Frame indices where a new map tile starts (plus the end). A tile holds at most ``size`` metres of
+    ego path, so its frames fit in a ``size`` square; a stopped ego needs a single tile."""
+    path = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    tile = np.floor(path / size).astype(np.int64)
+    starts = np.flatnonzero(np.diff(tile, prepend=-1))
+    return np.append(starts, len(x))
 
 
 def _visible_fraction(col: np.ndarray, row: np.ndarray, w: int, h: int) -> np.ndarray:
     """Share of each quad's area ([K,4] corners in pixels) inside [0,w] x [0,h] (exact).
 
-    Boxes fully inside are 1; the rest are clipped against the four frame edges at once
-    (vectorised Sutherland-Hodgman, at most 8 vertices survive) and measured with the shoelace formula.
+    Boxes fully inside are 1, boxes beyond one frame edge 0; the rest are clipped (vectorised
+    Sutherland-Hodgman, each edge only on the boxes that cross it, at most 8 vertices survive) and
+    measured with the shoelace formula.
     """
     inside = (col >= 0).all(1) & (col <= w).all(1) & (row >= 0).all(1) & (row <= h).all(1)
+    outside = (col <= 0).all(1) | (col >= w).all(1) | (row <= 0).all(1) | (row >= h).all(1)
     out = inside.astype(np.float64)
-    part = np.flatnonzero(~inside)
+    part = np.flatnonzero(~inside & ~outside)
     if not len(part):
         return out
-    poly = np.stack([col[part], row[part]], -1)  # [K, M, 2]
+    poly = np.zeros((len(part), 8, 2))
+    poly[:, :4, 0], poly[:, :4, 1] = col[part], row[part]
     count = np.full(len(part), 4)
     full_area = _shoelace(poly, count)
     for axis, bound, sign in ((0, 0.0, 1.0), (0, float(w), -1.0), (1, 0.0, 1.0), (1, float(h), -1.0)):
-        m = poly.shape[1]
-        slot = np.arange(m)[None, :]
-        used = slot < count[:, None]
-        nxt = np.where(slot + 1 < count[:, None], slot + 1, 0)
-        other = np.take_along_axis(poly, nxt[..., None], 1)
-        d_cur = sign * (poly[..., axis] - bound)
-        d_nxt = sign * (other[..., axis] - bound)
-        cur_in, nxt_in = d_cur >= 0, d_nxt >= 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(cur_in != nxt_in, d_cur / (d_cur - d_nxt), 0.0)
-        cross = poly + (other - poly) * t[..., None]
-        pts = np.stack([poly, cross], 2).reshape(len(part), 2 * m, 2)
-        keep = np.stack([used & cur_in, used & (cur_in != nxt_in)], 2).reshape(len(part), 2 * m)
-        slot_of = np.cumsum(keep, 1) - 1  # compact the kept vertices to the front (at most 8 survive)
-        poly = np.zeros((len(part), 8, 2))
-        r, c = np.nonzero(keep)
-        poly[r, slot_of[r, c]] = pts[r, c]
-        count = keep.sum(1)
+        used = np.arange(8)[None, :] < count[:, None]
+        rows = np.flatnonzero((used & (sign * (poly[..., axis] - bound) < 0)).any(1))
+        if len(rows):
+            poly[rows], count[rows] = _clip_half_plane(poly[rows], count[rows], axis, bound, sign)
     with np.errstate(divide="ignore", invalid="ignore"):
         frac = np.where(full_area > 0, _shoelace(poly, count) / full_area, 0.0)
     out[part] = np.clip(frac, 0.0, 1.0)
     return out
+
+
+def _clip_half_plane(poly: np.ndarray, count: np.ndarray, axis: int, bound: float, sign: float):
+    """Clip polygons ([K,8,2], first ``count`` rows used) to sign * (p[axis] - bound) >= 0."""
+    k = len(poly)
+    slot = np.arange(8)[None, :]
+    used = slot < count[:, None]
+    other = np.take_along_axis(poly, np.where(slot + 1 < count[:, None], slot + 1, 0)[..., None], 1)
+    d_cur = sign * (poly[..., axis] - bound)
+    d_nxt = sign * (other[..., axis] - bound)
+    cur_in, nxt_in = d_cur >= 0, d_nxt >= 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(cur_in != nxt_in, d_cur / (d_cur - d_nxt), 0.0)
+    pts = np.stack([poly, poly + (other - poly) * t[..., None]], 2).reshape(k, 16, 2)
+    keep = np.stack([used & cur_in, used & (cur_in != nxt_in)], 2).reshape(k, 16)
+    out = np.zeros((k, 8, 2))
+    r, c = np.nonzero(keep)
+    out[r, (np.cumsum(keep, 1) - 1)[r, c]] = pts[r, c]  # compact kept vertices to the front
+    return out, keep.sum(1)
 
 
 def _shoelace(poly: np.ndarray, count: np.ndarray) -> np.ndarray:

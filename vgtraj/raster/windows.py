@@ -1,8 +1,8 @@
 """Clip cutting and turn balancing.
 
 A scene (at the raster's frame rate) is cut into windows of ``clip_frames`` every ``stride`` frames over
-the span where the ego is valid. A scene shorter than one clip is kept whole (``whole_scene``) unless it
-is shorter than ``min_seconds``. A window is *turning* when the ego heading changes by more than
+the span where the ego is valid. Scenes shorter than ``min_seconds`` are dropped; one shorter than a
+clip is kept whole (``whole_scene``). A window is *turning* when the ego heading changes by more than
 ``turn_threshold_deg`` between its first and last frame (net change of the unwrapped heading, so
 jitter while stopped does not count). :func:`balance` then picks windows so that turning ones make up
 ``turn_fraction`` of the result (the paper's 40 % from WOMD's natural ~10 %) by dropping surplus
@@ -35,9 +35,9 @@ def cut_windows(ego_heading: np.ndarray, ego_valid: np.ndarray, config: RasterCo
     first, last = int(valid[0]), int(valid[-1])
     span = last - first + 1
     length = config.clip_frames
+    if span / config.fps < config.min_seconds or span < 2:
+        return []
     if span < length:
-        if span / config.fps < config.min_seconds or span < 2:
-            return []
         starts, length, whole = [first], span, True
     else:
         stride = max(1, int(round(config.stride_seconds * config.fps)))

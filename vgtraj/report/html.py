@@ -12,7 +12,7 @@ STYLE = """
 body{font-family:system-ui,sans-serif;margin:24px;color:#222;max-width:1400px}
 h1{font-size:22px}h2{font-size:18px;margin-top:28px;border-bottom:1px solid #ddd}
 table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}
-th{background:#f3f3f3}td:first-child{text-align:left}.above{background:#fde2e2}.within{background:#e2f5e2}
+th{background:#f3f3f3}td:first-child,#metrics td:last-child{text-align:left}.above{background:#fde2e2}.within{background:#e2f5e2}
 img{max-width:100%}.previews{display:flex;gap:32px;flex-wrap:wrap}.previews figure{margin:0}
 .pixel{image-rendering:pixelated}.note{color:#666;font-size:12px}
 """
@@ -37,7 +37,8 @@ def _interval(v, iv) -> str:
 def metrics_table(result: dict, config: dict) -> str:
     head = (
         "<tr><th>feature</th><th>n real</th><th>n generated</th><th>JSD [interval]</th>"
-        "<th>JSD floor [interval]</th><th>W1</th><th>W1 floor</th><th>KS</th><th>vs floor</th></tr>"
+        "<th>JSD floor [interval]</th><th>W1</th><th>W1 floor</th><th>KS</th><th>likelihood</th>"
+        "<th>vs floor</th></tr>"
     )
     rows = []
     for name, f in result["features"].items():
@@ -52,7 +53,8 @@ def metrics_table(result: dict, config: dict) -> str:
             f"<tr class='{cls}'><td>{html.escape(name)}</td><td>{f['n_real']}</td><td>{f['n_generated']}</td>"
             f"<td>{_interval(f['jsd'], f['jsd_interval'])}</td>"
             f"<td>{_interval(f['jsd_floor'], f['jsd_floor_interval'])}</td>"
-            f"<td>{_fmt(f['w1'])} {unit}</td><td>{_fmt(f['w1_floor'])} {unit}</td><td>{_fmt(f['ks'])}</td>"
+            f"<td>{_fmt(f['w1'])} {unit}</td><td>{_fmt(f['w1_floor'])} {unit}</td>"
+            f"<td>{_fmt(f['ks'])}</td><td>{_fmt(f.get('likelihood'))}</td>"
             f"<td>{verdict}</td></tr>"
         )
     return f"<table id='metrics'>{head}{''.join(rows)}</table>"
@@ -94,7 +96,8 @@ def write_report(
         f"<p>Mean JSD over features: <b>{_fmt(mean)}</b> (real-vs-real floor {_fmt(floor)}); "
         f"{result.get('features_above_floor', 0)} of {len(result['features'])} features above their floor. "
         f"JSD base {result.get('jsd_base', 2):g} on fixed bins; W1 on raw samples; floor = median over "
-        "random disjoint halves of the real clips, intervals are bootstrap quantiles.</p>"
+        "random disjoint halves of the real clips, intervals are bootstrap quantiles; likelihood (WOSAC-style, "
+        "higher is better) = exp(mean log-probability of the real values under the generated histogram).</p>"
     )
     parts.append("<h2>Divergences</h2>" + metrics_table(result, config))
     for fig_name, png in figures.items():
@@ -124,10 +127,13 @@ def write_report(
     return path
 
 
-def atomic_write(path: Path, text: str) -> None:
+def atomic_write(path: Path, data: str | bytes) -> None:
     """Write ``path`` via a hidden sibling + rename, so readers never see half a file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
+    if isinstance(data, bytes):
+        tmp.write_bytes(data)
+    else:
+        tmp.write_text(data, encoding="utf-8")
     os.replace(tmp, path)

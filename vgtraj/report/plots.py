@@ -86,11 +86,17 @@ def eval_figures(pdfs: dict[str, dict], config: dict, result: dict | None, out_d
     return out
 
 
+def short_label(value) -> str:
+    """A parameter value for a label: preset paths as their file stem, anything else as written."""
+    text = str(value)
+    return Path(text).stem if text.endswith((".yaml", ".yml")) else text
+
+
 def sweep_figure(rows: list[dict], param: str, features, stem: Path) -> dict[str, Path]:
     """JSD per feature (and its floor) against the swept parameter, one line per feature."""
     rows = sorted(rows, key=lambda r: (str(type(r.get(param))), r.get(param)))
-    xs = [str(r.get(param)) for r in rows]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    xs = [short_label(r.get(param)) for r in rows]
+    fig, ax = plt.subplots(figsize=(9, 4))
     for name in features:
         ys = [r.get(f"{name}_jsd") for r in rows]
         ys = [np.nan if y is None else y for y in ys]
@@ -102,7 +108,7 @@ def sweep_figure(rows: list[dict], param: str, features, stem: Path) -> dict[str
     ax.plot(xs, floors, linestyle="--", color="grey", label="mean floor")
     ax.set_xlabel(param)
     ax.set_ylabel("JSD (generated vs real)")
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     paths = save_figure(fig, stem)
     plt.close(fig)

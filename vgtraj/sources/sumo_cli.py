@@ -13,8 +13,7 @@ def register(commands, bench) -> None:
         description="Generate varied road networks (grid, spider, random, perturbed grid) with actuated signals, "
         "random demand with a vehicle mix, simulate them with libsumo at 0.1 s and cut scenes around egos with "
         "enough traffic. Writes sd_sumo_<id>.pkl plus dataset_summary.pkl / dataset_mapping.pkl into --out "
-        "(a ScenarioNet database folder). Same seed -> identical scenes. Flags override the --config preset.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "(a ScenarioNet database folder). Same seed -> identical scenes. Flags override the --config preset.")
     p.add_argument("--out", required=True, help="output folder (created if missing)")
     p.add_argument("--config", default=None, help="preset YAML, e.g. conf/sumo/default.yaml (all knobs)")
     p.add_argument("--networks", type=int, default=None, help="networks to generate (preset default 2)")
@@ -52,23 +51,31 @@ def run(args) -> int:
 
 
 def run_bench(args) -> int:
+    """Wall time and CPU time (of the worker processes and the SUMO tools they run) per repeat."""
+    import resource
     import statistics
     import tempfile
 
     from vgtraj.sources.sumo import generate_scenes
 
-    times, counts = [], []
+    def cpu() -> float:
+        own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+    times, cpus, counts = [], [], []
     for _ in range(max(1, args.repeats)):
         with tempfile.TemporaryDirectory(prefix="vgtraj-bench-sumo-") as out:
-            start = time.perf_counter()
+            start, cpu0 = time.perf_counter(), cpu()
             paths = generate_scenes(out, networks=args.networks, scenes_per_network=args.scenes_per_network,
                                     seconds=args.seconds, seed=args.seed, config=args.config, workers=args.workers,
                                     progress=False)
             times.append(time.perf_counter() - start)
+            cpus.append(cpu() - cpu0)
             counts.append(len(paths))
     median = statistics.median(times)
     print(json.dumps({"bench": "sumo", "networks": args.networks, "scenes_per_network": args.scenes_per_network,
                       "seconds": args.seconds, "config": args.config, "repeats": len(times),
                       "scenes": counts[0], "median_s": round(median, 3), "scenes_per_s": round(counts[0] / median, 3),
+                      "cpu_s_per_scene": round(statistics.median(cpus) / counts[0], 3),
                       "runs_s": [round(t, 3) for t in times]}))
     return 0

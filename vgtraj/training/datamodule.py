@@ -1,7 +1,7 @@
 """Training clips from WebDataset shards, correct under DDP and resumable.
 
 Each (rank, worker) stream is a pure function of the seed and of how many batches were consumed:
-shards are split by node (``wds.split_by_node``) then by worker, shuffled
+shards are split by rank then by worker (as ``wds.split_by_node`` / ``wds.split_by_worker``), shuffled
 per pass with a seeded RNG *after* the split, samples go through a seeded shuffle buffer, and each
 random temporal crop is drawn from an RNG keyed by the sample's position in the stream. Resuming
 therefore skips exactly the samples the interrupted run consumed (counted from the checkpoint's
@@ -55,8 +55,12 @@ class ClipStream(IterableDataset):
     """Endless stream of uint8 clip windows ``[3, T, H, W]`` for the current rank and worker."""
 
     def __init__(self, shards: list[str], clip_frames: int, raster: dict, batch_size: int, seed: int = 0,
-                 shuffle_buffer: int = 64, resampled: bool = False, skip_batches: int = 0):
+                 shuffle_buffer: int = 64, resampled: bool = False, skip_batches: int = 0,
+                 rank: int | None = None, world_size: int | None = None):
         super().__init__()
+        # Rank and world size are captured in the training process: DataLoader workers may not see the
+        # process group. None = ask WebDataset (env RANK/WORLD_SIZE or torch.distributed).
+        self.rank, self.world_size = rank, world_size
         self.shards, self.clip_frames, self.raster = shards, clip_frames, raster
         self.batch_size, self.seed, self.shuffle_buffer = batch_size, seed, shuffle_buffer
         self.resampled, self.skip_batches = resampled, skip_batches
@@ -67,12 +71,12 @@ class ClipStream(IterableDataset):
             rng = random.Random(f"{self.seed}/{rank}/{worker}/resampled")
             while True:
                 yield [rng.choice(self.shards) for _ in self.shards]
-        on_node = [d["url"] for d in wds.split_by_node([{"url": u} for u in self.shards])]
-        mine = on_node[worker::num_workers]  # as wds.split_by_worker, but for the (rotated) stream id below
+        world = self._node_info()[1]
+        # as wds.split_by_node then wds.split_by_worker, with explicit ids (rotated worker id, see __iter__)
+        mine = self.shards[rank::world][worker::num_workers]
         if not mine:
-            _, world, _, workers = wds.utils.pytorch_worker_info()
             raise VgtrajError(
-                f"{len(self.shards)} shards cannot be split over {world} rank(s) x {workers} worker(s): "
+                f"{len(self.shards)} shards cannot be split over {world} rank(s) x {num_workers} worker(s): "
                 "write more shards, lower data.num_workers, or set data.resampled=true")
         for epoch in itertools.count():
             order = list(mine)
@@ -95,8 +99,16 @@ class ClipStream(IterableDataset):
                 raise VgtrajError(f"no readable clip in {order[0]} ... ({len(order)} shard(s)) has "
                                   f"{self.clip_frames} frames (data.clip_frames): use shorter windows or longer clips")
 
+    def _node_info(self) -> tuple[int, int]:
+        if self.rank is not None and self.world_size is not None:
+            return self.rank, self.world_size
+        rank, world, _, _ = wds.utils.pytorch_worker_info()
+        return rank, world
+
     def __iter__(self):
-        rank, _, loader_worker, num_workers = wds.utils.pytorch_worker_info()
+        rank, _ = self._node_info()
+        info = torch.utils.data.get_worker_info()
+        loader_worker, num_workers = (info.id, info.num_workers) if info is not None else (0, 1)
         # A fresh DataLoader starts its round-robin at worker 0; after k consumed batches the next batch
         # belongs to stream k % W, so each worker takes over the stream whose turn it now is.
         worker = (loader_worker + self.skip_batches) % num_workers
@@ -156,11 +168,13 @@ class ShardDataModule(L.LightningDataModule):
         self._resume_batches = 0
 
     def train_dataloader(self) -> DataLoader:
+        rank, world = (self.trainer.global_rank, self.trainer.world_size) if self.trainer is not None else (None, None)
         stream = ClipStream(self.shard_paths, self.clip_frames, self.raster, self.batch_size, self.seed,
-                            self.shuffle_buffer, self.resampled, skip_batches=self._resume_batches)
+                            self.shuffle_buffer, self.resampled, skip_batches=self._resume_batches,
+                            rank=rank, world_size=world)
         if self._resume_batches:
             log.info("resuming data stream: skipping %d batches per rank", self._resume_batches)
-        world = self.trainer.world_size if self.trainer is not None else 1
+        world = world or 1
         workers = self.num_workers
         if not self.resampled and 0 < len(self.shard_paths) // world < workers:
             workers = len(self.shard_paths) // world
