@@ -8,7 +8,7 @@ from scipy.stats import wasserstein_distance
 
 from vgtraj.errors import InputError
 from vgtraj.metrics.divergence import (
-    _w1_weighted,
+    _w1_split,
     compare,
     histogram,
     jsd,
@@ -79,13 +79,12 @@ def test_empty_features_are_null_with_a_reason_and_json_clean(config):
     assert all(f"| {name} |" in table for name in FEATURES)
 
 
-def test_weighted_w1_matches_scipy():
+def test_split_w1_matches_scipy():
     rng = np.random.default_rng(3)
     x = np.sort(rng.normal(size=300))
-    wu, wv = rng.integers(0, 3, (2, 4, 300)).astype(float)
-    ours = _w1_weighted(x, wu, wv)
-    ref = [wasserstein_distance(x, x, u, v) for u, v in zip(wu, wv)]
-    assert ours == pytest.approx(ref, rel=1e-9, abs=1e-12)
+    masks = rng.random((4, 300)) < 0.4
+    ref = [wasserstein_distance(x[m], x[~m]) for m in masks]
+    assert _w1_split(x, masks) == pytest.approx(ref, rel=1e-9, abs=1e-12)
 
 
 def test_bins_are_fixed_and_clip_out_of_range_values(config):

@@ -78,11 +78,19 @@ def _clip_histograms(stats: SceneStats, name: str, spec: dict) -> tuple[np.ndarr
     return hist, sample_clip
 
 
-def _w1_weighted(x_sorted: np.ndarray, wu: np.ndarray, wv: np.ndarray) -> np.ndarray:
-    """W1 between weightings of the same sorted sample, one per row of wu/wv [R,n] (∫|F_u − F_v| dx)."""
-    fu = np.cumsum(wu, axis=1) / wu.sum(axis=1, keepdims=True)
-    fv = np.cumsum(wv, axis=1) / wv.sum(axis=1, keepdims=True)
-    return np.abs(fu - fv)[:, :-1] @ np.diff(x_sorted)
+def _w1_split(x_sorted: np.ndarray, in_a: np.ndarray) -> np.ndarray:
+    """W1 (∫|F_a − F_b| dx) between the two halves of one sorted sample, per row of the mask in_a [R,n].
+
+    With b the complement of a, F_a − F_b = c·(1/n_a + 1/n_b) − k/n_b (c: running count of a, k: rank),
+    so one cumulative sum per split is enough.
+    """
+    c = np.cumsum(in_a, axis=1, dtype=np.float64)
+    na = c[:, -1:]
+    nb = in_a.shape[1] - na
+    c *= 1.0 / na + 1.0 / nb
+    c -= np.arange(1, in_a.shape[1] + 1) / nb
+    np.abs(c, out=c)
+    return c[:, :-1] @ np.diff(x_sorted)
 
 
 def _quantiles(values, q) -> list[float]:
@@ -123,10 +131,7 @@ def compare_feature(
         floors = [jsd(x, y, base) for x, y in zip(a, rest)]
         order = np.argsort(r, kind="stable")
         w1s = np.concatenate(
-            [
-                _w1_weighted(r[order], w, 1.0 - w)
-                for w in (half[k : k + 16, rclip[order]].astype(float) for k in range(0, reps, 16))
-            ]
+            [_w1_split(r[order], half[k : k + 16, rclip[order]]) for k in range(0, reps, 16)]
         )
         out.update(
             jsd_floor=float(np.median(floors)),

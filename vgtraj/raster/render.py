@@ -5,7 +5,7 @@ Why it is fast (>= 10k frames/s at 96x54 on real Waymo scenes, every map feature
 * The static map is drawn once per *tile* (a stretch of the ego's path ``map_tile_m`` across) into a
   world-aligned single-channel canvas at ``map_supersample`` x the output resolution; each frame is then
   one ``cv2.warpAffine`` with nearest sampling, which equals point-sampling the lanes at the pixel
-  centres to within 1/supersample px and never invents colours. Lane polylines are simplified once per
+  centres to within 1/(2*supersample) px and never invents colours. Lane polylines are simplified once per
   scene (thick cv2 lines overdraw a round joint at every vertex).
 * Agents and lights are transformed, culled and scan-converted for the whole clip at once with numpy
   (``vgtraj.raster.spans``) and written into one label image, which becomes RGB in a single palette
