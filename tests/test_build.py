@@ -184,3 +184,11 @@ def test_killed_process_leaves_no_corrupt_shard(tmp_path):
     a, b = clips_by_key(out), clips_by_key(clean)
     assert list(a) == list(b) and len(a) == 6
     assert all((a[k].frames == b[k].frames).all() for k in a)
+
+
+def test_bench_raster_reports_rates(tmp_path, capsys):
+    scenes = write_scenes(tmp_path / "scenes", [(3.0, 0), (2.0, 30)])
+    assert main(["bench", "raster", "--scenes", str(scenes), "--runs", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["frames"] == 30 + 20 and out["clips"] == 2 and (out["height"], out["width"]) == (96, 54)
+    assert out["frames_per_s"] > 0 and out["clips_per_s"] == pytest.approx(out["frames_per_s"] / 25, rel=1e-2)

@@ -52,6 +52,16 @@ def test_touching_agents_of_different_colours_are_separated():
     assert len(_rows(det, 0, AGENT)) == 2
 
 
+def test_agent_touching_the_ego_is_split_from_it():
+    side = Box("side", np.array([0.5]), np.array([1.9]), np.array([0.0]), 4.5, 1.9, (60, 200, 230))  # flush
+    clip = render([side], [], 1)
+    for meta in (clip.meta, {}):  # with and without the clip's colour list
+        det = detect_clip(clip.frames, meta)
+        (e,) = _rows(det, 0, EGO)
+        (i,) = _rows(det, 0, AGENT)
+        assert abs(det["y"][e]) < 0.15 and abs(det["y"][i] - 1.9) < 0.15 and abs(det["x"][i] - 0.5) < 0.15
+
+
 def test_palette_is_read_from_meta():
     palette = {"red": [0, 200, 0], "green": [255, 0, 0]}  # swapped on purpose
     clip = render([], [Light(5.0, 0.0, np.array([1]))], 1, palette=palette)  # drawn "red" = (0, 200, 0)
@@ -84,6 +94,8 @@ def test_wrong_shapes_raise_and_float_frames_are_converted():
     for bad in (np.zeros((3, 96, 54), np.uint8), np.zeros((96,), np.uint8), np.zeros((2, 96, 54, 2), np.uint8)):
         with pytest.raises(InputError, match="frames must be RGB"):
             detect_clip(bad, where="clip x")
+    with pytest.raises(InputError, match="meta says 96x54"):
+        detect_clip(np.zeros((1, 48, 27, 3), np.uint8), {"height": 96, "width": 54})
     with pytest.raises(InputError, match="NaN"):
         detect_clip(np.full((1, 8, 8, 3), np.nan))
     clip = render([moving_box("a", 2, 6.0, 2.5, 0.0)], [], 2)

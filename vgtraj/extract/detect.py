@@ -3,13 +3,17 @@
 Steps for a whole clip at once (frames are stacked into one tall image with a white separator row
 between frames, so masks, morphology and connected components never leak across frames):
 
-1. RGB -> HSV. A mask per signal colour (hue within ``light_hue_tol`` of the palette's red / yellow /
-   green, saturated and bright) -> light discs with their state.
+1. Pixel classes: saturation/value from a max/min pass, HSV only for the saturated pixels. Signal
+   pixels (hue within ``light_hue_tol_deg`` of the palette's red / yellow / green, read from
+   ``meta["palette"]``; saturated and bright) -> one opened mask -> light discs, state = majority
+   colour. A disc cut by the border is re-centred from its far edge (it is a disc of known size).
 2. Every light pixel (and a one-pixel rim) is given back to the object the disc hides: the colour of
    an object whose visible pixels' convex hull covers it (else background), so a vehicle passing under
    a light is whole again before the agent pass.
-3. Separate masks for the ego (dark) and for the other agents (saturated, not a signal hue, which keeps
-   grey lanes and the white background out); morphological opening on every mask.
+3. Masks for the ego (dark) and for the other agents (saturated, not a signal hue, which keeps grey
+   lanes and the white background out); morphological opening. Ego and agents share one labelling
+   pass (a blob is dark or coloured by its pixels' majority; an agent touching the ego is split from
+   it by colour, as in step 5).
 4. Blobs -> centre, size and orientation from second moments of the pixel set in ego-frame metres
    (sub-pixel; the min-area rectangle is taken in the principal-axis frame, which equals
    ``cv2.minAreaRect`` for rectangles and is vectorised over all blobs), colour, area, rectangularity
@@ -18,8 +22,9 @@ between frames, so masks, morphology and connected components never leak across 
 5. Touching agents of different colours are split by colour: a blob whose colour spread is large is
    re-segmented by nearest agent colour (``meta["agent_colors"]`` when present, else k-means).
 6. Categories: ``ego`` (dark blob at the image centre), ``agent``, ``light`` (with state) and ``unknown``
-   (area outside the category's range, failed shape test, or an agent blob that is not one flat colour). Blobs cut by the border keep their
-   category but skip the tests that a cut shape cannot pass (``touches_border`` marks them).
+   (area outside the category's range, failed shape test, or not one flat colour). Blobs cut by the
+   border get looser shape tests (``touches_border`` marks them); blobs below ``min_blob_px`` are
+   noise, counted but not reported.
 
 Pixels -> ego-frame metres follow the clip contract (``vgtraj.shards.clip``): x forward, y left.
 """
@@ -321,6 +326,8 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
     meta = meta or {}
     frames = check_frames(frames, where)
     t, h, w, _ = frames.shape
+    if (int(meta.get("height", h)), int(meta.get("width", w))) != (h, w):
+        raise InputError(where, f"frames are {h}x{w} but meta says {meta['height']}x{meta['width']}")
     geo = geometry(meta, frames, config)
     pal = palette_of(meta, config)
     hp = h + 1  # one white separator row per frame
@@ -347,15 +354,16 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
         near_light = np.flatnonzero(cv2.dilate(light.view(np.uint8), np.ones((3, 3), np.uint8)))
     else:
         near_light = np.zeros(0, np.int64)
-    for kind, c in (("ego", C_DARK), ("agent", C_AGENT)):
-        mask = _open(fcls == c, config.open_px)
-        n, lab = cv2.connectedComponents(mask, connectivity=8)
-        if n > 1:
-            passes.append((kind, (lab, n, np.flatnonzero(mask))))
+    # The ego and the agents share one pass: touching ones differ in colour and are split like two
+    # touching agents; each blob is then dark (ego candidate) or coloured by its pixels' majority.
+    mask = _open((fcls == C_DARK) | (fcls == C_AGENT), config.open_px)
+    n, lab = cv2.connectedComponents(mask, connectivity=8)
+    if n > 1:
+        passes.append(("objects", (lab, n, np.flatnonzero(mask))))
 
     agent_colors = None
     if meta.get("agent_colors"):
-        agent_colors = np.array(list(meta["agent_colors"].values()), np.float32).reshape(-1, 3)
+        agent_colors = np.array([*meta["agent_colors"].values(), pal["ego"]], np.float32).reshape(-1, 3)
     px_area = 1.0 / (geo.ppm_along * geo.ppm_across)
     disc = np.pi * (config.light_diameter_m / 2) ** 2
     out = {k: [] for k in ("frame", "category", "x", "y", "heading", "length", "width", "area", "color",
@@ -365,11 +373,15 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
         if kind != "light":
             lab, n, idx = st
             st = _blob_stats(lab, hp, geo, filled, idx)
-            if kind == "agent" and _split_by_color(lab, n, st, filled, agent_colors, config):
+            if _split_by_color(lab, n, st, filled, agent_colors, config):
                 st = _blob_stats(lab, hp, geo, filled, idx)
-            touched = np.zeros(int(lab.max()) + 1, bool)
+            size = int(lab.max()) + 1
+            touched = np.zeros(size, bool)
             touched[lab.ravel()[near_light]] = True
             st["occluded"] = touched[st["label"]]
+            labels = lab.ravel()[idx]
+            dark = np.bincount(labels, weights=fcls.ravel()[idx] == C_DARK, minlength=size)
+            st["dark"] = dark[st["label"]] * 2 > st["cnt"]
         else:
             st["occluded"] = np.zeros(st["label"].size, bool)
         keep = st["cnt"] >= config.min_blob_px
@@ -393,19 +405,18 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
                 (area >= lo) & (small | (circ >= config.min_circularity)))
             cat = np.where(ok, LIGHT, UNKNOWN)
             _centre_cut_discs(st, cat == LIGHT, hp, geo, config)
-        elif kind == "ego":
-            dist = np.hypot(st["x"], st["y"])
-            cand = (dist <= config.ego_max_offset_m) & (area >= config.ego_area_m2[0]) & (area <= config.ego_area_m2[1])
-            cat = np.full(cnt.size, UNKNOWN)
-            sel = np.flatnonzero(cand)
-            sel = sel[np.lexsort((dist[sel], frame[sel]))]  # one ego per frame: the candidate nearest the centre
-            cat[sel[np.r_[True, frame[sel][1:] != frame[sel][:-1]]] if sel.size else sel] = EGO
         else:
             lo, hi = config.agent_area_m2
             loose = border | (cnt < config.pixelated_px)  # cut boxes, and small boxes where pixels show
             shape = small | (rect >= np.where(loose, config.min_rectangularity_loose, config.min_rectangularity))
             flat = st["color_std"] <= np.where(small, config.max_color_std_small, config.max_color_std)
-            cat = np.where((area <= hi) & (area >= lo) & shape & flat, AGENT, UNKNOWN)
+            cat = np.where(~st["dark"] & (area <= hi) & (area >= lo) & shape & flat, AGENT, UNKNOWN)
+            dist = np.hypot(st["x"], st["y"])
+            cand = st["dark"] & (dist <= config.ego_max_offset_m) & (area >= config.ego_area_m2[0]) & (
+                area <= config.ego_area_m2[1])
+            sel = np.flatnonzero(cand)
+            sel = sel[np.lexsort((dist[sel], frame[sel]))]  # one ego per frame: the candidate nearest the centre
+            cat[sel[np.r_[True, frame[sel][1:] != frame[sel][:-1]]] if sel.size else sel] = EGO
         out["frame"].append(frame)
         out["category"].append(cat)
         out["x"].append(st["x"])

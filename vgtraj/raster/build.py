@@ -53,11 +53,21 @@ def build_dataset(inputs, out, config: RasterConfig, *, workers: int = 1, max_cl
               "files": [[f, os.path.getsize(f)] for f in mine], "version": PLAN_VERSION}
     plan = _load_or_make_plan(out / f"plan{tag}.json", params, mine, config, share, seed, workers, progress)
     entries = plan["clips"]
+    if not entries and count > 1:  # an empty slice (fewer files than parts): record it so the others combine
+        log.warning("part %d/%d has no clips (%d of %d input files)", index, count, len(mine), len(files))
+        _write_json(out / f"manifest{tag}.json", _manifest(out, [], out / ".stats", plan, config, mine, part, command))
+        _combine_parts(out, count, command)
+        return json.loads((out / f"manifest{tag}.json").read_text())
     if not entries:
         c = plan["counts"]
         raise VgtrajError(f"no clips to build: {c['scenarios']} scenes read ({c['skipped']} bad), {c['windows']} windows; "
                           f"lower --min-seconds or check the inputs" + (f" (first error: {c['errors'][0]})"
                                                                          if c["errors"] else ""))
+    target = config.turn_fraction
+    achieved = sum(e["turning"] for e in entries) / len(entries)
+    if target is not None and target >= 0 and abs(achieved - target) > 0.02:
+        log.warning("turning share %.3f, target %.3f (%d turning among %d candidate windows)", achieved, target,
+                    plan["counts"]["windows_turning"], plan["counts"]["windows"])
     shards = [entries[i:i + clips_per_shard] for i in range(0, len(entries), clips_per_shard)]
     names = [f"clips{tag}-{k:06d}.tar" for k in range(len(shards))]
     stats_dir = out / ".stats"
@@ -191,6 +201,8 @@ def _scenario(path: str, record: int):
 
 
 def _build_shard(task) -> int:
+    import cv2
+
     from vgtraj.raster.render import SceneRenderer
     from vgtraj.shards import write_shard
 
@@ -208,8 +220,12 @@ def _build_shard(task) -> int:
                     raise InputError(files[e["file"]], f"record {e['record']} is now scenario {scenario.id}, "
                                      f"planned {e['scenario_id']}; remove plan*.json to plan again")
                 renderer, current = SceneRenderer(scenario, config), key
-            clip = renderer.render(e["start"], e["num_frames"], e["seed"], turning=e["turning"],
-                                   whole_scene=e["whole_scene"])
+            try:
+                clip = renderer.render(e["start"], e["num_frames"], e["seed"], turning=e["turning"],
+                                       whole_scene=e["whole_scene"])
+            except (ValueError, IndexError, cv2.error) as exc:  # data the renderer cannot draw: name it
+                raise InputError(files[e["file"]], f"scenario {e['scenario_id']}, window at frame {e['start']}: "
+                                 f"cannot render ({type(exc).__name__}: {exc})", record=e["record"]) from exc
             clip.meta["heading_change_deg"] = e["heading_change_deg"]
             stats.append(clip_stats(clip))
             yield clip

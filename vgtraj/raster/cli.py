@@ -22,7 +22,9 @@ def register(commands, bench) -> None:
                    help="target share of turning clips (default from the config: 0.4; negative: natural mix)")
     p.add_argument("--stride", type=float, default=None, help="seconds between window starts (default from config)")
     p.add_argument("--min-seconds", type=float, default=None, help="drop scenes shorter than this")
-    p.add_argument("--part", default="0/1", help="i/n: build the i-th of n slices of the inputs (default 0/1)")
+    p.add_argument("--part", default="0/1",
+                   help="i/n with 0 <= i < n: build the i-th of n slices of the input files into the same --out "
+                        "(e.g. $SLURM_ARRAY_TASK_ID/$N); the last part to finish writes manifest.json (default 0/1)")
     p.add_argument("--clips-per-shard", type=int, default=64, help="clips per shard (default 64)")
     p.add_argument("--seed", type=int, default=0, help="seed for turn sampling and agent colours")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
