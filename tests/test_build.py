@@ -156,6 +156,12 @@ def test_info_and_preview(tmp_path, capsys):
         first = np.asarray(im.convert("RGB"))
     assert (first[48 * 3 + 1, 27 * 3 + 1] == 0).all()  # ego pixel, upscaled by nearest neighbour
     assert main(["preview", str(tmp_path / "real"), "--out", str(tmp_path / "p.txt")]) == 2
+    import cv2
+
+    mp4 = tmp_path / "p.mp4"
+    assert main(["preview", str(tmp_path / "real"), "--out", str(mp4), "--clips", "1", "--scale", "2"]) == 0
+    video = cv2.VideoCapture(str(mp4))
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 20 and int(video.get(cv2.CAP_PROP_FRAME_WIDTH)) == 108
 
 
 @pytest.mark.slow
@@ -192,3 +198,12 @@ def test_bench_raster_reports_rates(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["frames"] == 30 + 20 and out["clips"] == 2 and (out["height"], out["width"]) == (96, 54)
     assert out["frames_per_s"] > 0 and out["clips_per_s"] == pytest.approx(out["frames_per_s"] / 25, rel=1e-2)
+
+
+def test_changed_parameters_refuse_to_resume_into_old_shards(tmp_path):
+    from vgtraj.errors import VgtrajError
+
+    scenes = write_scenes(tmp_path / "scenes", [(3.0, 0), (3.0, 60)])
+    build_dataset([scenes], tmp_path / "ds", NATURAL, clips_per_shard=2, progress=False)
+    with pytest.raises(VgtrajError, match="other inputs or parameters"):
+        build_dataset([scenes], tmp_path / "ds", load_raster_config(NATURAL, lane_width_m=2.0), progress=False)

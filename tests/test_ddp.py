@@ -29,5 +29,6 @@ def test_two_rank_ddp_reads_disjoint_shards_and_keeps_weights_equal(tmp_path):
     assert keys[0] and keys[1] and keys[0].isdisjoint(keys[1])
     shard_sets = [{k.split("_")[0] for k in ks} for ks in keys]
     assert shard_sets[0].isdisjoint(shard_sets[1])
-    assert ranks[0]["g_checksum"] == ranks[1]["g_checksum"]  # gradients were all-reduced
+    for net in ("g_checksum", "d_checksum"):  # different data, same weights: gradients were all-reduced
+        assert ranks[0][net] == ranks[1][net]
     assert (tmp_path / "run" / "checkpoints" / "last.ckpt").is_file()

@@ -50,6 +50,11 @@ def test_touching_agents_of_different_colours_are_separated():
     clip.meta.pop("agent_colors")  # generated clips carry no colour list: k-means splits them
     det = detect_clip(clip.frames, clip.meta)
     assert len(_rows(det, 0, AGENT)) == 2
+    queue = [Box(f"q{k}", np.array([4.5 * k - 4.5]), np.array([-2.5]), np.array([0.0]), 4.5, 1.9, c)
+             for k, c in enumerate([(60, 90, 220), (200, 60, 200), (60, 200, 230)])]  # bumper to bumper
+    det = detect_clip(render(queue, [], 1).frames)  # no colour list: k-means picks 3 clusters
+    rows = _rows(det, 0, AGENT)
+    assert len(rows) == 3 and np.allclose(np.sort(det["x"][rows]), [-4.5, 0.0, 4.5], atol=0.2)
 
 
 def test_agent_touching_the_ego_is_split_from_it():

@@ -97,6 +97,25 @@ def test_lane_runs_up_the_frame_left_of_ego():
     assert lane[:, 12].all()
 
 
+def test_slanted_lane_is_1_5_m_wide_to_under_half_a_pixel():
+    sc = make_scene(seconds=0.3, lanes=False)
+    c, s = np.cos(sc.heading[0, 0] + 0.5), np.sin(sc.heading[0, 0] + 0.5)  # 0.5 rad off the ego heading
+    d = np.linspace(-30, 30, 121)[:, None]
+    sc.lanes = [np.hstack([sc.x[0, 0] + d * c, sc.y[0, 0] + 1.0 + d * s]).astype(np.float32)]
+    sc.lane_types = ["lane"]
+    clip = render_clip(sc, CFG, 0, 1)
+    lane = mask_of(clip.frames[0], GREY)
+    # distance of every pixel centre from the centre line, in metres (image -> world)
+    jj, ii = np.meshgrid(np.arange(54) + 0.5, np.arange(96) + 0.5)
+    xe, ye = (48 - ii) / 5, (27 - jj) / 5
+    h = sc.heading[0, 0]
+    wx, wy = sc.x[0, 0] + np.cos(h) * xe - np.sin(h) * ye, sc.y[0, 0] + np.sin(h) * xe + np.cos(h) * ye
+    dist = np.abs(-(wx - sc.x[0, 0]) * s + (wy - sc.y[0, 0] - 1.0) * c)
+    free = ~mask_of(clip.frames[0], BLACK)
+    # canvas sampling (<= 0.035 m at 2x) plus cv2 line edges (<= 0.05 m): under 0.09 m = 0.45 px
+    assert lane[(dist < 0.75 - 0.09) & free].all() and not lane[dist > 0.75 + 0.09].any()
+
+
 def test_lights_drawn_on_top_of_agents_and_truth_lists_them():
     sc = make_scene(seconds=0.3, others=[(6.0, 0.0, 0.0, 4.0, 2.0)], lights=[(6.0, 0.0, 1), (-6.0, 0.0, 3), (0, 3, 0)])
     clip = render_clip(sc, CFG, 0, 2)

@@ -26,6 +26,11 @@ def test_vehicle_passing_under_a_light_keeps_its_id():
     result = extract_clip(clip)
     ids = _ids_of(result, car.x, car.y, range(4, t - 4))
     assert (ids > 0).all() and len(set(ids.tolist())) == 1
+    tr = result.tracks
+    rows = (tr["track_id"] == ids[0]) & ~tr["touches_border"]
+    assert tr["occluded"][rows].sum() >= 8  # frames with the car under the disc...
+    err = tr["x"][rows] - car.x[tr["frame"][rows]]
+    assert np.abs(err).max() < 0.25  # ...are whole again (fill, then the track's length for a hidden end)
     lights = result.lights
     assert len(lights["frame"]) == t and len(np.unique(lights["track_id"])) == 1
     assert (lights["state"] == 3).all()

@@ -13,14 +13,14 @@ trainer:
   default_root_dir: runs/cpu_smoke
 model:
   width_mult: 0.03125
-  gen_frames: 10
+  gen_frames: 20
   r1_interval: 2
   ema_half_life_kimg: 0.01
   ema_rampup_kimg: 0.005
   generator: {filters_per_channel: 8, w_dim: 32, min_period: [4, 6], max_period: [12, 16]}
 data:
   shards: runs/demo/shards
-  clip_frames: 8
+  clip_frames: 16
   batch_size: 2
   num_workers: 0
 run:

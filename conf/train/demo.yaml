@@ -12,7 +12,7 @@ trainer:
   default_root_dir: runs/demo/train
 model:
   width_mult: 0.03125
-  gen_frames: 12
+  gen_frames: 24
   lr_g: 0.003
   lr_d: 0.002
   r1_gamma: 1.0
@@ -22,7 +22,7 @@ model:
   generator: {filters_per_channel: 16, w_dim: 64, min_period: [8, 16], max_period: [64, 128]}
 data:
   shards: runs/demo/shards
-  clip_frames: 8
+  clip_frames: 16
   batch_size: 2
   num_workers: 1
   shuffle_buffer: 32

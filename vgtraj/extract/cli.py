@@ -24,7 +24,7 @@ def register(commands, bench) -> None:
         "extract", help="detect, track and measure every object in clip shards -> Parquet tables",
         description="Per clip, write DIR/<clip>.tracks.parquet and DIR/<clip>.lights.parquet (format: "
                     "vgtraj/extract/tables.py). Works the same on real and generated shards.")
-    ex.add_argument("shards", nargs="+", help="shard files, folders or globs")
+    ex.add_argument("shards", nargs="+", metavar="SHARDS", help="shard files, folders or globs")
     ex.add_argument("--out", required=True, help="output folder for the tables")
     ex.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     ex.add_argument("--json", action="store_true", help="print the summary as one JSON line")
@@ -45,6 +45,8 @@ def register(commands, bench) -> None:
     b = bench.add_parser("extract", help="extraction throughput in one process (frames/s, JSON)")
     b.add_argument("--shards", nargs="+", default=None,
                    help="clip shards to extract (default: the built-in synthetic traffic clips)")
+    b.add_argument("--scenes", nargs="+", default=None,
+                   help="rasterize these real scenes (paper preset, each whole) and extract those instead")
     b.add_argument("--runs", type=int, default=5, help="timed runs; the median is reported (default 5)")
     b.add_argument("--max-clips", type=int, default=32, help="clips loaded from --shards (default 32)")
     b.add_argument("--json", action="store_true", help="JSON output (always on; kept for symmetry)")
@@ -78,5 +80,5 @@ def _roundtrip(args) -> int:
 def _bench(args) -> int:
     from vgtraj.extract.run import bench_extract
 
-    print(json.dumps(bench_extract(args.shards, args.runs, args.max_clips), sort_keys=True))
+    print(json.dumps(bench_extract(args.shards, args.runs, args.max_clips, args.scenes), sort_keys=True))
     return 0

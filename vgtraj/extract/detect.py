@@ -31,26 +31,20 @@ Pixels -> ego-frame metres follow the clip contract (``vgtraj.shards.clip``): x 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
 
 from vgtraj.errors import InputError
+from vgtraj.raster.config import DEFAULT_PALETTE
 
 CATEGORIES = ("ego", "agent", "light", "unknown")
 EGO, AGENT, LIGHT, UNKNOWN = range(4)
 SIGNALS = ("red", "yellow", "green")  # index + 1 == LightState
 
-# Paper defaults, used only for clips whose meta lacks a palette (kept equal to vgtraj.raster's).
-FALLBACK_PALETTE = {
-    "background": [255, 255, 255],
-    "lane": [200, 200, 200],
-    "ego": [0, 0, 0],
-    "red": [255, 0, 0],
-    "yellow": [255, 210, 0],
-    "green": [0, 200, 0],
-}
+# The paper's colours, used only for clips whose meta lacks a palette.
+FALLBACK_PALETTE = DEFAULT_PALETTE
 
 
 @dataclass
@@ -65,7 +59,7 @@ class DetectConfig:
     agent_area_m2: tuple[float, float] = (0.15, 60.0)
     ego_area_m2: tuple[float, float] = (1.5, 60.0)
     light_area_rel: tuple[float, float] = (0.6, 1.5)  # x the disc area pi*(d/2)^2
-    light_diameter_m: float = 2.0
+    light_diameter_m: float = 2.0  # meta["light_diameter_m"] wins when the clip has it
     min_rectangularity: float = 0.65
     min_rectangularity_loose: float = 0.5  # for boxes cut by the border (still convex) and small ones
     pixelated_px: int = 40  # below this a rotated box's staircase edges lower its rectangularity
@@ -220,48 +214,72 @@ def _blob_stats(labels: np.ndarray, hp: int, geo: Geometry, rgb: np.ndarray, idx
     """Per-blob moments, bounding box, principal-axis extents and colour, for every label present.
 
     Pixels are grouped by label with one stable (radix) sort, then summed with ``reduceat``: a handful
-    of passes over the labelled pixels ``idx``, however many blobs there are. Geometry in ego-frame metres.
+    of passes over the labelled pixels ``idx``, however many blobs there are. Moments are taken in
+    pixel units and scaled to ego-frame metres (x = (H/2 - row)/ppm_along, y = (W/2 - col)/ppm_across).
     """
     w = labels.shape[1]
     lab = labels.ravel()[idx]  # idx: the labelled pixels (flat indices), found once per mask
-    order = np.argsort(lab.astype(np.uint16) if lab.size and lab.max() < 65536 else lab, kind="stable")
+    if not lab.size:
+        return {k: np.zeros(0) for k in ("label", "cnt", "x", "y", "theta", "l1", "l2", "ext_u", "ext_v",
+                                         "color_std", "frame", "border")} | {"color": np.zeros((0, 3)),
+                                                                              "bbox": (np.zeros(0, int),) * 4}
+    order = np.argsort(lab.astype(np.uint16) if lab.max() < 65536 else lab, kind="stable")
     idx, lab = idx[order], lab[order]
-    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]]) if lab.size else np.zeros(0, np.int64)
-    ids = lab[starts]
+    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
     cnt = np.diff(np.r_[starts, lab.size]).astype(np.float64)
     row, col = np.divmod(idx, w)
-    frow = row % hp
+    fr, fc = (row % hp).astype(np.float64) + 0.5, col.astype(np.float64) + 0.5  # pixel centres
 
     def mean(v):
-        return np.add.reduceat(v, starts) / cnt if lab.size else np.zeros(0)
+        return np.add.reduceat(v, starts) / cnt
 
-    x = (geo.height / 2 - (frow + 0.5)) / geo.ppm_along
-    y = (geo.width / 2 - (col + 0.5)) / geo.ppm_across
-    mx, my = mean(x), mean(y)
-    rep = np.repeat(np.arange(len(ids)), cnt.astype(np.int64))
-    dx, dy = x - mx[rep], y - my[rep]
-    sxx, syy, sxy = mean(dx * dx), mean(dy * dy), mean(dx * dy)
+    mr, mc = mean(fr), mean(fc)
+    pa, pc = geo.ppm_along, geo.ppm_across
+    sxx = (mean(fr * fr) - mr * mr) / pa**2
+    syy = (mean(fc * fc) - mc * mc) / pc**2
+    sxy = (mean(fr * fc) - mr * mc) / (pa * pc)
     pix = rgb.reshape(-1, 3)[idx].astype(np.float64)
-    color = np.stack([mean(pix[:, k]) for k in range(3)], axis=1) if lab.size else np.zeros((0, 3))
-    color_var = sum(mean(pix[:, k] ** 2) - color[:, k] ** 2 for k in range(3)) if lab.size else np.zeros(0)
+    color = np.stack([mean(pix[:, k]) for k in range(3)], axis=1)
+    color_var = sum(mean(pix[:, k] ** 2) - color[:, k] ** 2 for k in range(3))
     theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
-    c, s = np.cos(theta), np.sin(theta)
-    u = dx * c[rep] + dy * s[rep]
-    v = -dx * s[rep] + dy * c[rep]
+    rep = np.repeat(np.arange(len(starts)), cnt.astype(np.int64))
+    a, b = np.cos(theta)[rep] / pa, np.sin(theta)[rep] / pc  # u = -(row a + col b) + const, v alike
 
     def extent(q):
-        return np.maximum.reduceat(q, starts) - np.minimum.reduceat(q, starts) if lab.size else np.zeros(0)
+        return np.maximum.reduceat(q, starts) - np.minimum.reduceat(q, starts)
 
     half = np.sqrt(np.maximum((sxx - syy) ** 2 / 4 + sxy**2, 0))
     tr = sxx + syy
-    r0 = np.minimum.reduceat(row, starts) if lab.size else np.zeros(0, np.int64)
-    r1 = np.maximum.reduceat(row, starts) if lab.size else np.zeros(0, np.int64)
-    c0 = np.minimum.reduceat(col, starts) if lab.size else np.zeros(0, np.int64)
-    c1 = np.maximum.reduceat(col, starts) if lab.size else np.zeros(0, np.int64)
-    return dict(label=ids, cnt=cnt, x=mx, y=my, theta=theta, l1=tr / 2 + half, l2=np.maximum(tr / 2 - half, 0),
-                ext_u=extent(u), ext_v=extent(v), color=color, color_std=np.sqrt(np.maximum(color_var, 0) / 3),
-                frame=r0 // hp, border=((r0 % hp) == 0) | ((r1 % hp) == geo.height - 1) | (c0 == 0) | (c1 == w - 1),
+    r0, r1 = np.minimum.reduceat(row, starts), np.maximum.reduceat(row, starts)
+    c0, c1 = np.minimum.reduceat(col, starts), np.maximum.reduceat(col, starts)
+    x, y = geo.to_metres(mr, mc)
+    return dict(label=lab[starts], cnt=cnt, x=x, y=y, theta=theta, l1=tr / 2 + half,
+                l2=np.maximum(tr / 2 - half, 0), ext_u=extent(fr * a + fc * b),
+                ext_v=extent(fc * np.cos(theta)[rep] / pc - fr * np.sin(theta)[rep] / pa), color=color,
+                color_std=np.sqrt(np.maximum(color_var, 0) / 3), frame=r0 // hp,
+                border=((r0 % hp) == 0) | ((r1 % hp) == geo.height - 1) | (c0 == 0) | (c1 == w - 1),
                 bbox=(r0, r1 + 1, c0, c1 + 1))
+
+
+def _colour_clusters(pix: np.ndarray, seed: int, config: DetectConfig, max_k: int = 4):
+    """k-means labels for a blob's colours with the fewest clusters (2..max_k) that are each flat.
+
+    None when the best split's centres are closer than ``split_min_sep`` (one shaded object, not two).
+    """
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
+    last = None
+    for k in range(2, min(max_k, len(pix)) + 1):
+        cv2.setRNGSeed(seed)  # k-means++ seeding: same clip, same split
+        _, assign, centres = cv2.kmeans(pix, k, None, crit, 2, cv2.KMEANS_PP_CENTERS)
+        assign = assign.ravel()
+        gaps = np.linalg.norm(centres[:, None] - centres[None], axis=2)[np.triu_indices(k, 1)]
+        if gaps.min() < config.split_min_sep:
+            return last
+        spread = max(np.sqrt(pix[assign == c].var(0).mean()) for c in range(k) if (assign == c).any())
+        last = assign
+        if spread <= config.split_color_std:
+            break
+    return last
 
 
 def _split_by_color(labels, n, stats, rgb, agent_colors, config) -> bool:
@@ -277,11 +295,8 @@ def _split_by_color(labels, n, stats, rgb, agent_colors, config) -> bool:
         if agent_colors is not None and len(agent_colors):
             assign = np.linalg.norm(pix[:, None, :] - agent_colors[None], axis=2).argmin(1)
         else:
-            cv2.setRNGSeed(int(lab))  # k-means++ seeding: same clip, same split
-            crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
-            _, assign, centres = cv2.kmeans(pix, 2, None, crit, 2, cv2.KMEANS_PP_CENTERS)
-            assign = assign.ravel()
-            if np.linalg.norm(centres[0] - centres[1]) < config.split_min_sep:
+            assign = _colour_clusters(pix, int(lab), config)
+            if assign is None:
                 continue
         groups = np.unique(assign)
         for g in groups[1:]:  # the first colour keeps the old label
@@ -324,6 +339,8 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
     """
     config = config or DetectConfig()
     meta = meta or {}
+    if meta.get("light_diameter_m"):  # a preset with other discs than the paper's 2 m
+        config = replace(config, light_diameter_m=float(meta["light_diameter_m"]))
     frames = check_frames(frames, where)
     t, h, w, _ = frames.shape
     if (int(meta.get("height", h)), int(meta.get("width", w))) != (h, w):

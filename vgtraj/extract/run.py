@@ -10,7 +10,7 @@ from pathlib import Path
 
 from vgtraj.errors import InputError, VgtrajError
 from vgtraj.shards import decode_sample, expand_shards, iter_clips
-from vgtraj.shards.reader import _samples  # raw samples, so one bad clip does not end its shard
+from vgtraj.shards.reader import iter_samples  # raw samples, so one bad clip does not end its shard
 
 log = logging.getLogger(__name__)
 COUNT_KEYS = ("clips", "frames", "detections", "ego", "agent", "light", "unknown", "noise_blobs", "skipped")
@@ -23,13 +23,13 @@ def _extract_shard(path: str, out_dir: str) -> dict:
     counts = dict.fromkeys(COUNT_KEYS, 0)
     counts["errors"] = []
     try:
-        for sample in _samples(path):
+        for sample in iter_samples(path):
             try:
                 clip = decode_sample(sample, path)
                 result = extract_clip(clip)
             except InputError as exc:
                 counts["skipped"] += 1
-                counts["errors"].append(f"{path} [clip {sample.get('__key__')}]: {exc.problem}")
+                counts["errors"].append(_one_line(f"{path} [clip {sample.get('__key__')}]: {exc.problem}"))
                 continue
             write_tables(result, out_dir)
             counts["clips"] += 1
@@ -37,8 +37,12 @@ def _extract_shard(path: str, out_dir: str) -> dict:
                 counts[k] += v
     except InputError as exc:  # a corrupt shard: keep what was extracted before the damage
         counts["skipped"] += 1
-        counts["errors"].append(str(exc))
+        counts["errors"].append(_one_line(str(exc)))
     return counts
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
 
 
 def extract_shards(specs, out_dir, workers: int = 1, progress: bool = True) -> dict:
@@ -77,12 +81,23 @@ def extract_shards(specs, out_dir, workers: int = 1, progress: bool = True) -> d
     return total
 
 
-def bench_extract(shards=None, runs: int = 5, max_clips: int = 32) -> dict:
+def bench_extract(shards=None, runs: int = 5, max_clips: int = 32, scenes=None) -> dict:
     """Median frames/s of ``extract_clip`` (detect + track + dynamics) in this one process."""
     from vgtraj.extract import extract_clip
     from vgtraj.extract.synth import traffic_clips
 
-    if shards:
+    if scenes:
+        from vgtraj.raster.config import load_raster_config
+        from vgtraj.raster.render import SceneRenderer
+        from vgtraj.sources import iter_scenarios
+
+        cfg = load_raster_config("paper")
+        clips = []
+        for scenario in iter_scenarios(scenes):
+            renderer = SceneRenderer(scenario, cfg)
+            clips.append(renderer.render(0, renderer.num_frames, whole_scene=True))
+        source = " ".join(map(str, scenes)) + " (rasterized whole, paper preset)"
+    elif shards:
         clips = []
         for clip in iter_clips(shards):
             clips.append(clip)

@@ -120,14 +120,14 @@ def traffic_clips(count: int, seed: int = 0, num_frames: int = 150, fps: float =
     clips = []
     for i in range(count):
         ego_v = rng.uniform(0, 10)
-        boxes = [moving_box("lead", num_frames, rng.uniform(6, 8), 0.0, rng.uniform(-0.5, 0.5), fps=fps,
+        boxes = [moving_box("lead", num_frames, rng.uniform(5.5, 6.5), 0.0, rng.uniform(-0.05, 0.2), fps=fps,
                             color=(70, 80, 230))]
         for k in range(3):  # oncoming, spaced along the clip
             boxes.append(moving_box(f"on{k}", num_frames, 12 + 25 * k, 3.5, -ego_v - rng.uniform(3, 8), fps=fps,
                                     color=(200, 60, 220 - 40 * k)))
         for k in range(2):  # parked on the right: static in the world
-            boxes.append(moving_box(f"park{k}", num_frames, 5 + 12 * k, -3.6, -ego_v, fps=fps, color=(60, 200, 230)))
-        boxes.append(moving_box("ped", num_frames, 9.0, -2.2, -ego_v, 0.3, fps=fps, length=0.6, width=0.6,
+            boxes.append(moving_box(f"park{k}", num_frames, 5 + 12 * k, -3.8, -ego_v, fps=fps, color=(60, 200, 230)))
+        boxes.append(moving_box("ped", num_frames, 9.0, -1.6, -ego_v + 1.2, fps=fps, length=0.6, width=0.6,
                                 color=(150, 60, 240), agent_type=1))
         s = np.arange(num_frames) / fps
         light = Light(15 - ego_v * s, 1.75, np.full(num_frames, 1 + i % 3, np.int8))

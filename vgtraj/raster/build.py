@@ -93,11 +93,14 @@ def _load_or_make_plan(path: Path, params: dict, files: list[str], config: Raste
     if path.exists():
         try:
             plan = json.loads(path.read_text())
-            if plan.get("fingerprint") == fingerprint:
-                return plan
-            log.info("%s was made for other inputs or parameters: planning again", path.name)
         except json.JSONDecodeError:
-            log.info("%s is unreadable: planning again", path.name)
+            plan = {}
+        if plan.get("fingerprint") == fingerprint:
+            return plan
+        tag = path.stem[len("plan"):]
+        if list(path.parent.glob(f"clips{tag}-*.tar")):  # shards of another plan must not be "resumed"
+            raise VgtrajError(f"{path.parent} holds shards built from other inputs or parameters; "
+                              "use a new --out folder (or delete its shards and plan*.json)")
     from vgtraj.raster.windows import balance
 
     per_file = _map(_plan_file, [(f, config.to_dict()) for f in files], workers, progress, "planning", len(files))

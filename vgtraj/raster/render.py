@@ -1,12 +1,14 @@
 """Scenario -> BEV clip: ego-centred, ego-up occupancy frames with exact (non-antialiased) colours.
 
-Why it is fast (>= 10k frames/s at 96x54 on real Waymo scenes, every map feature drawn):
+Why it is fast (target >= 10k frames/s in one process at 96x54 on real scenes, every map feature drawn;
+`vgtraj bench raster` measures it):
 
-* The static map is drawn once per *tile* (a stretch of the ego's path ``map_tile_m`` across) into a
-  world-aligned single-channel canvas at ``map_supersample`` x the output resolution; each frame is then
-  one ``cv2.warpAffine`` with nearest sampling, which equals point-sampling the lanes at the pixel
-  centres to within 1/(2*supersample) px and never invents colours. Lane polylines are simplified once per
-  scene (thick cv2 lines overdraw a round joint at every vertex).
+* The static map is drawn once per *tile* (``map_tile_m`` of the ego's path) into a single-channel
+  canvas at ``map_supersample`` x the output resolution, aligned with that stretch of path so it covers
+  little more than the frames' windows; each frame is then one ``cv2.warpAffine`` with nearest
+  sampling, which equals point-sampling the lanes at the pixel centres to within 1/(2*supersample) px
+  and never invents colours. Lane polylines are simplified once per scene (thick cv2 lines overdraw a
+  round joint at every vertex).
 * Agents and lights are transformed, culled and scan-converted for the whole clip at once with numpy
   (``vgtraj.raster.spans``) and written into one label image, which becomes RGB in a single palette
   lookup. Geometry stays in floating point until the pixel-centre test, so a box creeping 0.1 px per
@@ -60,7 +62,7 @@ class SceneRenderer:
         self.margin = float(np.hypot(self.half_along, self.half_across)) + config.lane_width_m + 2 / self.scale
         self._prepare_lanes(sc)
         self.tiles = _tile_frames(self.ego_x, self.ego_y, config.map_tile_m)
-        self._canvases: OrderedDict[int, tuple[np.ndarray, float, float]] = OrderedDict()
+        self._canvases: OrderedDict[int, tuple[np.ndarray, float, float, float]] = OrderedDict()
 
     @property
     def num_frames(self) -> int:
@@ -91,29 +93,47 @@ class SceneRenderer:
         self.lane_points += origin
         self.lane_boxes += np.tile(origin, 2)
 
-    def _canvas(self, tile: int) -> tuple[np.ndarray, float, float]:
-        """Label canvas (background 0, lane 1) of one tile and its world origin (x0, y_top)."""
+    def _canvas(self, tile: int) -> tuple[np.ndarray, float, float, float]:
+        """Label canvas (background 0, lane 1) of one tile, oriented along the tile's stretch of path so it
+        covers little more than the frames' windows, with its frame: (canvas, x0, y_top, angle)."""
         if tile in self._canvases:
             self._canvases.move_to_end(tile)
             return self._canvases[tile]
         a, b = self.tiles[tile], self.tiles[tile + 1]
-        x0, x1 = self.ego_x[a:b].min() - self.margin, self.ego_x[a:b].max() + self.margin
-        y0, y1 = self.ego_y[a:b].min() - self.margin, self.ego_y[a:b].max() + self.margin
+        dx, dy = self.ego_x[b - 1] - self.ego_x[a], self.ego_y[b - 1] - self.ego_y[a]
+        angle = float(np.arctan2(dy, dx)) if np.hypot(dx, dy) > 1.0 else float(self.ego_h[a])
+        ct, st = np.cos(angle), np.sin(angle)
+        # every frame's window (plus slack for nearest sampling) in the tile frame X' = R(-angle) X
+        slack = 2.0 / self.scale
+        ca, cc = self.half_along + slack, self.half_across + slack
+        c, sn = np.cos(self.ego_h[a:b] - angle), np.sin(self.ego_h[a:b] - angle)
+        ex, ey = ct * self.ego_x[a:b] + st * self.ego_y[a:b], -st * self.ego_x[a:b] + ct * self.ego_y[a:b]
+        reach_x = np.abs(c) * ca + np.abs(sn) * cc
+        reach_y = np.abs(sn) * ca + np.abs(c) * cc
+        x0, x1 = float((ex - reach_x).min()), float((ex + reach_x).max())
+        y0, y1 = float((ey - reach_y).min()), float((ey + reach_y).max())
         s = self.scale
         canvas = np.zeros((int(np.ceil((y1 - y0) * s)) + 1, int(np.ceil((x1 - x0) * s)) + 1), np.uint8)
-        pad = self.config.lane_width_m
+        # lanes whose band can reach the canvas: world box of the canvas corners, grown by half a lane
+        gx = np.array([x0, x1, x1, x0]) * ct - np.array([y0, y0, y1, y1]) * st
+        gy = np.array([x0, x1, x1, x0]) * st + np.array([y0, y0, y1, y1]) * ct
+        pad = self.config.lane_width_m / 2 + slack
         box = self.lane_boxes
         near = np.flatnonzero(
-            (box[:, 0] <= x1 + pad) & (box[:, 2] >= x0 - pad) & (box[:, 1] <= y1 + pad) & (box[:, 3] >= y0 - pad)
+            (box[:, 0] <= gx.max() + pad) & (box[:, 2] >= gx.min() - pad)
+            & (box[:, 1] <= gy.max() + pad) & (box[:, 3] >= gy.min() - pad)
         ) if len(box) else []
         if len(near):
+            px, py = self.lane_points[:, 0], self.lane_points[:, 1]
             fixed = np.empty(self.lane_points.shape, np.int32)
-            fixed[:, 0] = np.rint(((self.lane_points[:, 0] - x0) * s - 0.5) * _ONE)
-            fixed[:, 1] = np.rint(((y1 - self.lane_points[:, 1]) * s - 0.5) * _ONE)
+            fixed[:, 0] = np.rint(((ct * px + st * py - x0) * s - 0.5) * _ONE)
+            fixed[:, 1] = np.rint(((y1 - (-st * px + ct * py)) * s - 0.5) * _ONE)
             pts = [fixed[self.lane_starts[i]:self.lane_ends[i]] for i in near]
-            thickness = max(1, int(round(self.config.lane_width_m * s)))
+            # cv2 paints a thick line out to ceil(t/2) + 0.5 px from its centre (pixels it touches count),
+            # so pick the even t that puts that edge nearest half the lane width
+            thickness = 2 * max(1, int(round(self.config.lane_width_m / 2 * s - 0.5)))
             cv2.polylines(canvas, pts, False, LANE, thickness=thickness, lineType=cv2.LINE_8, shift=SHIFT)
-        self._canvases[tile] = entry = (canvas, x0, y1)
+        self._canvases[tile] = entry = (canvas, x0, y1, angle)
         if len(self._canvases) > _TILE_CACHE:
             self._canvases.popitem(last=False)
         return entry
@@ -125,18 +145,22 @@ class SceneRenderer:
         tile_of = np.searchsorted(self.tiles, frames, side="right") - 1
         first = int(tile_of[0])
         canvases = [self._canvas(k) for k in range(first, int(tile_of[-1]) + 1)]
-        origin = np.array([c[1:] for c in canvases])[tile_of - first]
-        c, sn = np.cos(self.ego_h[frames]), np.sin(self.ego_h[frames])
+        x0, y_top, angle = np.array([c[1:] for c in canvases])[tile_of - first].T
+        # ego pose in each frame's tile frame (rotated by -angle)
+        ct, st = np.cos(angle), np.sin(angle)
+        ex = ct * self.ego_x[frames] + st * self.ego_y[frames]
+        ey = -st * self.ego_x[frames] + ct * self.ego_y[frames]
+        c, sn = np.cos(self.ego_h[frames] - angle), np.sin(self.ego_h[frames] - angle)
         # destination pixel (j, i) has its centre at ego-frame x = (h/2 - 0.5 - i)/ppm_along,
-        # y = (w/2 - 0.5 - j)/ppm_across; world X = ex + c*x - sn*y, Y = ey + sn*x + c*y;
+        # y = (w/2 - 0.5 - j)/ppm_across; tile-frame X = ex + c*x - sn*y, Y = ey + sn*x + c*y;
         # canvas index u = (X - x0)*s - 0.5, v = (y_top - Y)*s - 0.5 (cv2 puts pixel centres on integers).
         ka, kc = s / cfg.ppm_along, s / cfg.ppm_across
         x_c, y_c = (h / 2 - 0.5) / cfg.ppm_along, (w / 2 - 0.5) / cfg.ppm_across
         m = np.empty((len(frames), 2, 3))
         m[:, 0, 0], m[:, 0, 1] = sn * kc, -c * ka
         m[:, 1, 0], m[:, 1, 1] = c * kc, sn * ka
-        m[:, 0, 2] = s * (self.ego_x[frames] + c * x_c - sn * y_c - origin[:, 0]) - 0.5
-        m[:, 1, 2] = s * (origin[:, 1] - self.ego_y[frames] - sn * x_c - c * y_c) - 0.5
+        m[:, 0, 2] = s * (ex + c * x_c - sn * y_c - x0) - 0.5
+        m[:, 1, 2] = s * (y_top - ey - sn * x_c - c * y_c) - 0.5
         flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
         codes = np.empty((len(frames) * h, w), np.uint8)
         for k, tile in enumerate((tile_of - first).tolist()):
@@ -192,6 +216,8 @@ class SceneRenderer:
             "window_start": int(round(start / cfg.fps / self.source_dt)),
             "window_start_s": round(start / cfg.fps, 6),
             "window_m": [round(v, 6) for v in cfg.window_m],
+            "lane_width_m": cfg.lane_width_m,
+            "light_diameter_m": cfg.light_diameter_m,
             "whole_scene": bool(whole_scene),
             "turning": None if turning is None else bool(turning),
             "seed": int(seed),

@@ -5,7 +5,7 @@ clips only, ``truth.npz`` (columns; see ``vgtraj.shards.clip``).
 """
 
 from vgtraj.shards.clip import Clip
-from vgtraj.shards.reader import decode_sample, expand_shards, iter_clips
+from vgtraj.shards.reader import decode_sample, expand_shards, iter_clips, iter_samples
 from vgtraj.shards.writer import write_shard
 
-__all__ = ["Clip", "decode_sample", "expand_shards", "iter_clips", "write_shard"]
+__all__ = ["Clip", "decode_sample", "expand_shards", "iter_clips", "iter_samples", "write_shard"]

@@ -65,7 +65,7 @@ def decode_sample(sample: dict, source: str = "<shard>") -> Clip:
 def iter_clips(specs, with_frames: bool = True) -> Iterator[Clip]:
     """Every clip in the shards, in order. ``with_frames=False`` skips frame decoding (meta/truth only)."""
     for path in expand_shards(specs):
-        for sample in _samples(path):
+        for sample in iter_samples(path):
             if with_frames:
                 yield decode_sample(sample, path)
                 continue
@@ -77,8 +77,10 @@ def iter_clips(specs, with_frames: bool = True) -> Iterator[Clip]:
             yield Clip(key=sample["__key__"], frames=empty, meta=meta, truth=None)
 
 
-def _samples(path: str) -> Iterator[dict]:
-    """Group tar members by key into samples, without WebDataset's pipeline machinery."""
+def iter_samples(path: str) -> Iterator[dict]:
+    """Raw samples (bytes per key) of one shard, grouped by key; a truncated tar raises InputError.
+
+    Callers that want to skip one bad clip and keep reading its shard decode these themselves."""
     try:
         tar = tarfile.open(path, "r")
     except tarfile.TarError as exc:
@@ -103,3 +105,5 @@ def _samples(path: str) -> Iterator[dict]:
             raise InputError(path, f"shard is truncated or corrupt: {exc}") from None
         if current is not None:
             yield current
+
+_samples = iter_samples  # temporary alias while raster/cli.py moves to the public name

@@ -203,7 +203,7 @@ class FVDCallback(L.Callback):
 
 
 class DataAudit(L.Callback):
-    """Writes ``<out_dir>/rank<R>.json``: the clip keys this rank trained on and a checksum of its G.
+    """Writes ``<out_dir>/rank<R>.json``: the clip keys this rank trained on and checksums of its G and D.
 
     For checking a distributed setup: ranks must see disjoint clips and end with identical weights.
     """
@@ -216,8 +216,11 @@ class DataAudit(L.Callback):
         self.keys.extend(batch.get("key", []))
 
     def on_train_end(self, trainer, pl_module):
-        checksum = float(sum(p.detach().double().sum() for p in pl_module.G.parameters()))
+        def checksum(module):
+            return float(sum(p.detach().double().sum() for p in module.parameters()))
+
         path = Path(self.out_dir) / f"rank{trainer.global_rank}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps({"rank": trainer.global_rank, "world": trainer.world_size, "keys": self.keys,
-                                    "g_checksum": checksum, "iterations": trainer.global_step}))
+                                    "g_checksum": checksum(pl_module.G), "d_checksum": checksum(pl_module.D),
+                                    "iterations": trainer.global_step}))
