@@ -82,12 +82,12 @@ def cmd_rasterize(args) -> int:
 def shard_info(specs) -> dict:
     """The `vgtraj info --json` record: reads meta only (frames are not decoded)."""
     from vgtraj.errors import InputError
-    from vgtraj.shards.reader import _samples, expand_shards
+    from vgtraj.shards.reader import expand_shards, iter_samples
 
     paths = expand_shards(specs)
     frames, sizes, fps, truth = [], set(), set(), []
     for path in paths:
-        for sample in _samples(path):
+        for sample in iter_samples(path):
             try:
                 meta = json.loads(sample["meta.json"])
                 frames.append(int(meta["num_frames"]))

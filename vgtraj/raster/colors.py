@@ -1,4 +1,4 @@
-"""Agent colours: one per agent, seeded, never confusable with the fixed palette.
+"""Agent colours: one per drawn agent (in agent order, from the clip seed), never confusable with the palette.
 
 Rule (what the detector may rely on). Every non-ego agent colour is drawn from the HSV subspace
 

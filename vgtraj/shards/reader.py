@@ -105,5 +105,3 @@ def iter_samples(path: str) -> Iterator[dict]:
             raise InputError(path, f"shard is truncated or corrupt: {exc}") from None
         if current is not None:
             yield current
-
-_samples = iter_samples  # temporary alias while raster/cli.py moves to the public name
