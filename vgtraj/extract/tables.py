@@ -33,7 +33,6 @@ Each file is written to ``<name>.tmp`` and renamed, so a reader never sees half 
 
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 
@@ -42,6 +41,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from vgtraj.errors import InputError
+from vgtraj.fileio import atomic_path
 
 TRACK_COLUMNS = {
     "clip": pa.string(), "frame": pa.int32(), "t": pa.float32(), "track_id": pa.int32(),
@@ -68,9 +68,8 @@ def to_table(columns: dict, schema: dict) -> pa.Table:
 
 
 def _write(table: pa.Table, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
 
 
 def write_tables(result, out_dir) -> tuple[Path, Path]:

@@ -190,7 +190,8 @@ def evaluate(
     under ``out`` and logs to W&B (``wandb_run`` if given, else a run of its own; mode from
     ``wandb_mode``, else $WANDB_MODE, default offline). Returns the metrics object.
     """
-    from vgtraj.report.html import atomic_write, write_report
+    from vgtraj.fileio import atomic_write
+    from vgtraj.report.html import write_report
     from vgtraj.report.plots import eval_figures
 
     if (generated is None) == (ckpt is None):

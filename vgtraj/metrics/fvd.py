@@ -21,6 +21,7 @@ import scipy.linalg
 import torch
 
 from vgtraj.errors import InputError, VgtrajError
+from vgtraj.fileio import atomic_path
 
 log = logging.getLogger(__name__)
 
@@ -132,11 +133,8 @@ class FeatureStats:
     def save(self, path, fingerprint: str | None = None) -> None:
         """Write an .npz atomically (tmp + rename)."""
         self._require(1)
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, n=self.n, mean=self._mean, m2=self._m2, fingerprint=fingerprint or self.fingerprint or "")
-        os.replace(tmp, path)
+        with atomic_path(path, suffix=".npz") as tmp:
+            np.savez(tmp, n=self.n, mean=self._mean, m2=self._m2, fingerprint=fingerprint or self.fingerprint or "")
 
     @classmethod
     def load(cls, path) -> FeatureStats:

@@ -27,6 +27,7 @@ import yaml
 from tqdm import tqdm
 
 from vgtraj.errors import InputError, VgtrajError
+from vgtraj.fileio import atomic_path
 from vgtraj.metrics.scene_stats import FEATURES
 
 log = logging.getLogger(__name__)
@@ -210,11 +211,10 @@ def write_comparison(rows: list[dict], keys: list[str], out: Path) -> dict[str, 
     ]
     table = [{c: r.get(c) for c in cols} for r in rows]
     csv_path, md_path = out / "sweep_results.csv", out / "sweep_results.md"
-    with open(csv_path.with_suffix(".csv.tmp"), "w", newline="") as fh:
+    with atomic_path(csv_path) as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=cols)
         writer.writeheader()
         writer.writerows(table)
-    csv_path.with_suffix(".csv.tmp").replace(csv_path)
 
     def cell(v):
         return "–" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v))

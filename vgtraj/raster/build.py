@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from vgtraj.errors import InputError, VgtrajError
+from vgtraj.fileio import atomic_write
 from vgtraj.raster.config import RasterConfig
 from vgtraj.shards.cards import clip_stats, merge_stats, write_card
 
@@ -296,6 +297,4 @@ def _combine_parts(out: Path, count: int, command: str | None) -> None:
 
 
 def _write_json(path: Path, data) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(data, indent=1, sort_keys=True))

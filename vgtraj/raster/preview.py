@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from vgtraj.errors import VgtrajError
+from vgtraj.fileio import atomic_path
 
 _GAP = 2  # white pixels between tiles (after upscaling)
 
@@ -41,15 +42,22 @@ def write_preview(clips, path: str | os.PathLike, scale: int = 4, fps: float | N
     path = Path(path)
     video = grid_frames(clips, scale, columns)
     fps = float(fps or clips[0].meta.get("fps", 10))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    if path.suffix.lower() == ".gif":
+    if path.suffix.lower() not in (".gif", ".mp4"):
+        raise VgtrajError(f"{path}: preview must end in .gif or .mp4")
+    with atomic_path(path, suffix=path.suffix) as tmp:
+        _write_video(video, tmp, fps, path)
+    return path
+
+
+def _write_video(video: np.ndarray, tmp: Path, fps: float, path: Path) -> None:
+    """Write ``video`` to ``tmp``: GIF via Pillow, MP4 via OpenCV, chosen by the extension of ``path``."""
+    if tmp.suffix.lower() == ".gif":
         from PIL import Image
 
         images = [Image.fromarray(f) for f in video]
         images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0,
                        optimize=False, disposal=1)
-    elif path.suffix.lower() == ".mp4":
+    else:  # .mp4
         import cv2
 
         hh, ww = video.shape[1] + video.shape[1] % 2, video.shape[2] + video.shape[2] % 2  # codecs want even sizes
@@ -61,7 +69,3 @@ def write_preview(clips, path: str | os.PathLike, scale: int = 4, fps: float | N
             frame[: f.shape[0], : f.shape[1]] = f
             writer.write(np.ascontiguousarray(frame[..., ::-1]))
         writer.release()
-    else:
-        raise VgtrajError(f"{path}: preview must end in .gif or .mp4")
-    os.replace(tmp, path)
-    return path

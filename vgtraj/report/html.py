@@ -5,8 +5,9 @@ from __future__ import annotations
 import base64
 import html
 import json
-import os
 from pathlib import Path
+
+from vgtraj.fileio import atomic_write
 
 STYLE = """
 body{font-family:system-ui,sans-serif;margin:24px;color:#222;max-width:1400px}
@@ -126,14 +127,3 @@ def write_report(
     atomic_write(path, "".join(parts))
     return path
 
-
-def atomic_write(path: Path, data: str | bytes) -> None:
-    """Write ``path`` via a hidden sibling + rename, so readers never see half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    if isinstance(data, bytes):
-        tmp.write_bytes(data)
-    else:
-        tmp.write_text(data, encoding="utf-8")
-    os.replace(tmp, path)

@@ -15,6 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from vgtraj.fileio import atomic_path  # noqa: E402
+
 FIGURES = {
     "static": ("sizes", "min_center_distance", "density", "unknown_per_frame"),
     "dynamics": ("rel_speed", "rel_accel", "min_edge_distance"),
@@ -70,9 +72,8 @@ def save_figure(fig, stem: Path) -> dict[str, Path]:
     paths = {}
     for ext in ("png", "svg"):
         path = stem.with_suffix(f".{ext}")
-        tmp = path.with_name(path.stem + ".tmp." + ext)
-        fig.savefig(tmp, dpi=110)
-        tmp.replace(path)
+        with atomic_path(path, suffix=f".{ext}") as tmp:
+            fig.savefig(tmp, dpi=110)
         paths[ext] = path
     return paths
 

@@ -6,10 +6,10 @@ import io
 import json
 import os
 from collections.abc import Iterable
-from pathlib import Path
 
 import numpy as np
 
+from vgtraj.fileio import atomic_path
 from vgtraj.shards.clip import Clip
 from vgtraj.shards.codec import encode_frames
 
@@ -29,22 +29,15 @@ def clip_to_sample(clip: Clip) -> dict:
 
 
 def write_shard(path: str | os.PathLike, clips: Iterable[Clip]) -> int:
-    """Write clips to ``path`` via ``path.tmp`` + fsync + rename; return the number of clips.
+    """Write clips to ``path`` atomically (tmp + fsync + rename); return the number of clips.
 
-    A crash leaves only a ``.tmp`` file, which readers ignore and a rerun overwrites.
+    A crash leaves only a ``*.tmp`` file, which readers ignore and a rerun overwrites.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
     import webdataset as wds  # imports torch: keep it off the CLI's start-up path
 
     count = 0
-    with open(tmp, "wb") as stream:
-        with wds.TarWriter(stream) as sink:
-            for clip in clips:
-                sink.write(clip_to_sample(clip))
-                count += 1
-        stream.flush()
-        os.fsync(stream.fileno())
-    os.replace(tmp, path)
+    with atomic_path(path, fsync=True) as tmp, open(tmp, "wb") as stream, wds.TarWriter(stream) as sink:
+        for clip in clips:
+            sink.write(clip_to_sample(clip))
+            count += 1
     return count

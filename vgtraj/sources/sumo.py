@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from vgtraj.errors import InputError, VgtrajError
+from vgtraj.fileio import atomic_path
 from vgtraj.sources.sumo_scene import Window, pick_egos, scene_dict, summary_entry
 
 log = logging.getLogger(__name__)
@@ -200,11 +201,8 @@ def _subscribe(ls, vid: str, static: dict) -> None:
 
 
 def _write_pickle(path: Path, obj) -> None:
-    """tmp + rename, so a reader never sees half a file."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         pickle.dump(obj, fh, protocol=4)
-    os.replace(tmp, path)
 
 
 def simulate_network(cfg: SumoConfig, index: int, out_dir: Path, progress=None) -> list[tuple[str, dict]]:

@@ -16,6 +16,7 @@ from collections.abc import Iterable, Iterator
 import numpy as np
 
 from vgtraj.errors import InputError
+from vgtraj.fileio import atomic_path
 
 _POLY = 0x82F63B78  # Castagnoli, reflected
 
@@ -164,18 +165,9 @@ def encode_record(payload: bytes) -> bytes:
 
 def write_records(path: str | os.PathLike, payloads: Iterable[bytes]) -> int:
     """Write a TFRecord file atomically (``path.tmp`` then rename); return the number of records."""
-    path = os.fspath(path)
-    tmp = path + ".tmp"
     count = 0
-    try:
-        with open(tmp, "wb") as stream:
-            for payload in payloads:
-                stream.write(encode_record(payload))
-                count += 1
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    with atomic_path(path, fsync=True) as tmp, open(tmp, "wb") as stream:
+        for payload in payloads:
+            stream.write(encode_record(payload))
+            count += 1
     return count
