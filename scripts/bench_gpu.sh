@@ -45,5 +45,5 @@ for g in gen:
     print(f"{g['precision']:>9} {g['seconds']:>8g} {g['frames']:>7} {g['ms_per_clip']:>9.1f}")
 for t in train:
     print(f"train {t['precision']}: {t['clips_per_s']:.2f} clips/s ({t['s_per_iteration']:.3f} s/iteration, "
-          f"batch {t['batch']} x {t['frames']} frames, G {t['params_G'] / 1e6:.1f}M, D {t['params_D'] / 1e6:.1f}M)")
+          f"batch {t['batch']} x {t['frames']} frames, G {t['params_G'] / 1e6:.2f}M, D {t['params_D'] / 1e6:.2f}M)")
 PY

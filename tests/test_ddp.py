@@ -8,6 +8,8 @@ import sys
 import yaml
 from test_training_fixtures import make_box_shards, tiny_train_args
 
+from vgtraj.training.generate import load_checkpoint
+
 
 def test_two_rank_ddp_reads_disjoint_shards_and_keeps_weights_equal(tmp_path):
     shards = make_box_shards(tmp_path / "shards", shards=4, per_shard=2)
@@ -15,7 +17,7 @@ def test_two_rank_ddp_reads_disjoint_shards_and_keeps_weights_equal(tmp_path):
     config = tmp_path / "ddp.yaml"
     config.write_text(yaml.safe_dump({"trainer": {"callbacks": [
         {"class_path": "vgtraj.training.callbacks.DataAudit", "init_args": {"out_dir": str(audit)}}]}}))
-    args = tiny_train_args(shards, tmp_path / "run", max_steps=3, every=3)
+    args = tiny_train_args(shards, tmp_path / "run", max_steps=3, every=2)
     args = ["--config", str(config), *args, "--trainer.devices", "2",
             "--trainer.strategy", "ddp_find_unused_parameters_true", "--samples.every", "0",
             "--data.num_workers", "1"]  # worker processes must know their rank too
@@ -31,4 +33,5 @@ def test_two_rank_ddp_reads_disjoint_shards_and_keeps_weights_equal(tmp_path):
     assert shard_sets[0].isdisjoint(shard_sets[1])
     for net in ("g_checksum", "d_checksum"):  # different data, same weights: gradients were all-reduced
         assert ranks[0][net] == ranks[1][net]
-    assert (tmp_path / "run" / "checkpoints" / "last.ckpt").is_file()
+    last = load_checkpoint(tmp_path / "run" / "checkpoints" / "last.ckpt")
+    assert last["global_step"] == 3  # the final state, although 3 is not a checkpoint interval

@@ -33,7 +33,6 @@ def test_preset_parses_and_says_what_it_trains(preset, capsys):
         assert batch == 8  # the paper's total batch
 
 
-@pytest.mark.slow
 def test_cpu_smoke_through_the_cli_writes_checkpoint_and_offline_wandb(tmp_path, monkeypatch):
     monkeypatch.setenv("WANDB_MODE", "offline")
     shards = make_box_shards(tmp_path / "shards", shards=1, per_shard=3, num_frames=20)
@@ -46,7 +45,6 @@ def test_cpu_smoke_through_the_cli_writes_checkpoint_and_offline_wandb(tmp_path,
     assert list((root / "samples").glob("iter-*.gif"))
 
 
-@pytest.mark.slow
 def test_bench_train_reports_clips_per_second(capsys):
     preset = Path(__file__).parents[1] / "conf" / "train" / "cpu_smoke.yaml"
     assert main(["bench", "train", "--config", str(preset), "--height", "24", "--width", "16", "--steps", "2",

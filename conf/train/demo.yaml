@@ -1,6 +1,8 @@
 # demo: CPU, stops after 10 minutes of training (trainer.max_time) whatever the machine's speed; a
-# narrow network on 16-frame windows. Watch runs/.../samples/iter-*.gif (real clips on top, G_ema
-# below): the white background, grey lanes and the black ego box come first, moving boxes later.
+# narrow network on 16-frame windows (8-frame windows are slower on CPU: oneDNN takes a slow 3-D conv
+# path). Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below). Measured here: after
+# ~450 iterations (10 min, 2 vCPUs) G_ema draws the white background and the black ego at the centre;
+# lanes and other agents' boxes need longer (raise trainer.max_time, e.g. "00:01:00:00").
 #   vgtraj train --config conf/train/demo.yaml --data.shards runs/demo/shards
 seed_everything: 0
 trainer:
@@ -20,6 +22,8 @@ model:
   ema_half_life_kimg: 0.02
   ema_rampup_kimg: 0.05
   generator: {filters_per_channel: 16, w_dim: 64, min_period: [8, 16], max_period: [64, 128]}
+  # colour jitter off: the palette is exact, and with few iterations a jittered D lets G drift in tint
+  augment: {color: false}
 data:
   shards: runs/demo/shards
   clip_frames: 16

@@ -18,11 +18,20 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 log = logging.getLogger(__name__)
 
 
+class IterationCheckpoint(ModelCheckpoint):
+    """Keeps ``iter-NNNNNNN.ckpt`` every N iterations and ``last.ckpt``, also when training ends between
+    two intervals (max_steps, max_time or Ctrl-C), so ``last.ckpt`` is always the final state."""
+
+    def on_train_end(self, trainer, pl_module):
+        if trainer.global_step > 0 and trainer.global_step != self._last_global_step_saved:
+            trainer.save_checkpoint(os.path.join(self.dirpath, "last.ckpt"), weights_only=False)
+
+
 def checkpoint_callback(root: str, every: int) -> ModelCheckpoint:
     """``root/checkpoints/last.ckpt`` always, plus ``iter-NNNNNNN.ckpt`` every ``every`` iterations."""
-    return ModelCheckpoint(dirpath=os.path.join(root, "checkpoints"), filename="iter-{step:07d}",
-                           every_n_train_steps=max(1, every), save_top_k=-1, save_last=True,
-                           auto_insert_metric_name=False)
+    return IterationCheckpoint(dirpath=os.path.join(root, "checkpoints"), filename="iter-{step:07d}",
+                               every_n_train_steps=max(1, every), save_top_k=-1, save_last=True,
+                               auto_insert_metric_name=False)
 
 
 def wandb_logger(root: str, project: str, name: str | None = None):
@@ -62,6 +71,12 @@ class SamplePanel(L.Callback):
 
     Written to ``<default_root_dir>/samples/iter-NNNNNNN.gif`` and logged to W&B as a video (a GIF file
     needs no moviepy) plus a still strip of frames.
+
+    Args:
+        every: iterations between panels (0 disables); one more is written when training ends.
+        num: clips per row.
+        frames: frames per clip (default: the training window).
+        seed: noise seed of the generated row (fixed, so panels are comparable over training).
     """
 
     def __init__(self, every: int = 500, num: int = 4, frames: int | None = None, seed: int = 1234):
@@ -106,6 +121,14 @@ class FVDCallback(L.Callback):
     I3D comes from a TorchScript file (``i3d_torchscript.pt``) at ``i3d_path``; without it the callback
     warns once and logs nothing (a Fréchet distance on other features would not be FVD). Real feature
     statistics are cached per (dataset, length, count) under ``<default_root_dir>/fvd_cache``.
+
+    Args:
+        i3d_path: path of ``i3d_torchscript.pt`` (cannot be downloaded here; without it no FVD is logged).
+        every: iterations between evaluations (0 disables).
+        num_clips: real and generated clips per statistic (the usual protocol uses 2,048).
+        lengths: clip lengths in frames (default: 16 and the training window).
+        batch: clips per generator / I3D batch.
+        seed: base seed of the generated clips (the same clips at every evaluation).
     """
 
     def __init__(self, i3d_path: str | None = None, every: int = 5000, num_clips: int = 256,
@@ -115,14 +138,19 @@ class FVDCallback(L.Callback):
         self._i3d = None
         self._disabled = False
 
+    def on_train_start(self, trainer, pl_module):
+        if self.every > 0 and trainer.is_global_zero:
+            self._detector(pl_module.device)  # say at the start, not hours later, when weights are missing
+
     def _detector(self, device):
         if self._i3d is None and not self._disabled:
             from vgtraj.errors import VgtrajError
             from vgtraj.metrics.fvd import load_i3d
 
             if not self.i3d_path or not os.path.isfile(self.i3d_path):
-                log.warning("FVD disabled: no I3D TorchScript weights at %r (fvd.i3d_path); no FVD will be logged",
-                            self.i3d_path)
+                where = f"no file at {self.i3d_path}" if self.i3d_path else "fvd.i3d_path is not set"
+                log.warning("FVD disabled (%s): pass --fvd.i3d_path /path/to/i3d_torchscript.pt to log "
+                            "FVD; no FVD will be logged", where)
                 self._disabled = True
                 return None
             try:

@@ -69,6 +69,15 @@ unless WANDB_MODE=online or WANDB_API_KEY is set; upload later with `wandb sync 
 config.yaml (the resolved config). Resume with --ckpt_path DIR/checkpoints/last.ckpt."""
 
 
+def quiet_known_warnings() -> None:
+    """Lightning warnings that describe VideoGAN's design, not a problem: checkpoints are taken after the
+    manual optimiser steps, and G_ema stays in eval mode."""
+    import warnings
+
+    for message in ("Using ModelCheckpoint with manual optimization", r"Found \d+ module\(s\) in eval mode"):
+        warnings.filterwarnings("ignore", message=message)
+
+
 def run_train(argv: list[str]) -> int:
     """LightningCLI over VideoGAN + ShardDataModule; raster size and clip length flow from the data."""
     import warnings
@@ -101,11 +110,12 @@ def run_train(argv: list[str]) -> int:
                 kwargs["logger"] = wandb_logger(root, run["project"], run["name"]) if run["wandb"] else False
             return super().instantiate_trainer(**kwargs)
 
-    # argv comes from `vgtraj train ...` (sys.argv stays whole so DDP can relaunch the same command);
-    # manual optimisation checkpoints after the step by design; G_ema is in eval mode by design.
-    for message in ("LightningCLI's args parameter", "Using ModelCheckpoint with manual optimization",
-                    r"Found \d+ module\(s\) in eval mode"):
-        warnings.filterwarnings("ignore", message=message)
+    import logging
+
+    logging.getLogger("lightning").propagate = False  # it has its own handler: print its messages once
+    # argv comes from `vgtraj train ...` (sys.argv stays whole so DDP can relaunch the same command)
+    warnings.filterwarnings("ignore", message="LightningCLI's args parameter")
+    quiet_known_warnings()
     cli = TrainCLI(VideoGAN, ShardDataModule, run=False, args=argv, seed_everything_default=0,
                    save_config_kwargs={"overwrite": True}, trainer_defaults={"default_root_dir": "runs/train"},
                    parser_kwargs={"prog": "vgtraj train", "description": TRAIN_HELP})
@@ -198,6 +208,7 @@ def _bench_train(args) -> int:
             self.stamps.append(time.perf_counter())
 
     device = pick_device(args.device)
+    quiet_known_warnings()
     timer = Timer()
     precision = "bf16-mixed" if args.precision == "bf16" else "32-true"
     trainer = L.Trainer(accelerator="gpu" if device.type == "cuda" else "cpu", devices=1, precision=precision,
