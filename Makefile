@@ -11,18 +11,18 @@ CKPT ?=
 PRESET ?= demo
 DATA ?= $(WORK)/shards
 
-.PHONY: help setup test test-fast lint demo train eval bench clean
+.PHONY: help setup test test-fast lint demo train eval bench-gpu clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  \033[36m%-12s\033[0m %s\n", $$1, $$2}'
 	@echo "  variables: TORCH=$(TORCH) (GPU: e.g. TORCH='torch --index-url https://download.pytorch.org/whl/cu124')"
 	@echo "             REAL=DIR (ScenarioNet/WOMD scenes for demo)  CKPT=path (eval)  PRESET=$(PRESET) (train)"
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q $(TORCH)
-	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/pip install -q -c constraints.txt -e '.[dev]'
 	@touch $@
 
 setup: $(STAMP) ## create .venv and install vgtraj (TORCH=... overrides the pinned CPU build)
@@ -49,3 +49,6 @@ eval: $(STAMP) ## evaluate CKPT=path against the default data
 clean: ## remove build outputs and runs (keeps .venv)
 	rm -rf runs build *.egg-info .pytest_cache .ruff_cache wandb
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
+
+bench-gpu: $(STAMP) ## full-width model on a GPU: generation 15 s / 2 min / 200 s, fp32 + bf16, training throughput
+	bash scripts/bench_gpu.sh $(WORK)/bench_gpu

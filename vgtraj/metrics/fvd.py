@@ -22,6 +22,7 @@ import torch
 
 from vgtraj.errors import InputError, VgtrajError
 from vgtraj.fileio import atomic_path
+from vgtraj.models.generator import videos_to_uint8  # noqa: F401  (re-exported: FVD callers convert with it)
 
 log = logging.getLogger(__name__)
 
@@ -64,11 +65,6 @@ def to_bcthw_uint8(videos, layout: str = "auto") -> torch.Tensor:
     if layout == "BCTHW":
         return x
     raise ValueError(f"unknown layout {layout!r}")
-
-
-def videos_to_uint8(video: torch.Tensor) -> torch.Tensor:
-    """Generator output in [-1,1] (any layout) → uint8 with the same rounding as the shards' frames."""
-    return ((video.detach().float() + 1.0) * 127.5).round().clamp(0, 255).to(torch.uint8)
 
 
 @torch.no_grad()

@@ -239,3 +239,8 @@ class Generator(nn.Module):
         step = max(self.temporal_stride, chunk_frames // self.temporal_stride * self.temporal_stride)
         for start in range(0, num_frames, step):
             yield self._synthesize(ws, wr, start, min(step, num_frames - start))
+
+
+def videos_to_uint8(video: torch.Tensor) -> torch.Tensor:
+    """Generator output in [-1,1] (any layout) -> uint8, rounded: the one mapping from G to pixels."""
+    return ((video.detach().float() + 1.0) * 127.5).round().clamp(0, 255).to(torch.uint8)

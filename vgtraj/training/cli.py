@@ -110,9 +110,6 @@ def run_train(argv: list[str]) -> int:
                 kwargs["logger"] = wandb_logger(root, run["project"], run["name"]) if run["wandb"] else False
             return super().instantiate_trainer(**kwargs)
 
-    import logging
-
-    logging.getLogger("lightning").propagate = False  # it has its own handler: print its messages once
     # argv comes from `vgtraj train ...` (sys.argv stays whole so DDP can relaunch the same command)
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter")
     quiet_known_warnings()

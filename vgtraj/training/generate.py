@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from vgtraj.errors import InputError, VgtrajError
+from vgtraj.models.generator import videos_to_uint8
 from vgtraj.shards import Clip, write_shard
 from vgtraj.training.datamodule import RASTER_KEYS
 from vgtraj.training.module import DEFAULT_RASTER, build_generator
@@ -62,8 +63,7 @@ def clip_seed(seed: int, index: int) -> int:
 
 def to_uint8(video: torch.Tensor) -> np.ndarray:
     """[B,3,T,H,W] in [-1,1] -> uint8 [B,T,H,W,3] (round, clip)."""
-    video = ((video.float() + 1.0) * 127.5).round_().clamp_(0, 255).to(torch.uint8)
-    return video.permute(0, 2, 3, 4, 1).cpu().numpy()
+    return videos_to_uint8(video).permute(0, 2, 3, 4, 1).cpu().numpy()
 
 
 @torch.no_grad()
