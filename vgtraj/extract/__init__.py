@@ -4,7 +4,14 @@ Python API: ``extract_clip(clip) -> ExtractResult`` (``.tracks`` / ``.lights`` c
 ``write_tables(result, out_dir)``, ``read_tables(dir) -> (tracks, lights)``. Format: ``tables``.
 """
 
-from vgtraj.extract.pipeline import ExtractConfig, ExtractResult, extract_clip
-from vgtraj.extract.tables import read_tables, write_tables
+import importlib
 
-__all__ = ["ExtractConfig", "ExtractResult", "extract_clip", "read_tables", "write_tables"]
+_EXPORTS = {"ExtractConfig": "pipeline", "ExtractResult": "pipeline", "extract_clip": "pipeline",
+            "read_tables": "tables", "write_tables": "tables"}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):  # lazy (PEP 562): `vgtraj extract --help` must not pay for scipy and OpenCV
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"vgtraj.extract.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'vgtraj.extract' has no attribute {name!r}")
