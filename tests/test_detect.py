@@ -108,3 +108,12 @@ def test_wrong_shapes_raise_and_float_frames_are_converted():
     as_float = detect_clip(clip.frames / 255.0, clip.meta)
     assert np.allclose(as_uint8["x"], as_float["x"]) and (as_uint8["category"] == as_float["category"]).all()
     assert UNKNOWN not in as_uint8["category"]
+
+
+def test_signal_coloured_specks_removed_by_opening_give_no_light():
+    """Generated frames have stray signal-hued pixels; when the opening removes them all, no crash."""
+    frames = np.full((3, 96, 54, 3), 255, np.uint8)
+    frames[1, 40, 20] = (230, 30, 30)  # one red pixel: signal hue, far too small to survive opening
+    frames[2, 10, 5] = (40, 200, 40)
+    counts = extract_clip(Clip("specks", frames, {})).counts()
+    assert counts["light"] == 0 and counts["ego"] == 0

@@ -220,9 +220,9 @@ def _blob_stats(labels: np.ndarray, hp: int, geo: Geometry, rgb: np.ndarray, idx
     w = labels.shape[1]
     lab = labels.ravel()[idx]  # idx: the labelled pixels (flat indices), found once per mask
     if not lab.size:
-        return {k: np.zeros(0) for k in ("label", "cnt", "x", "y", "theta", "l1", "l2", "ext_u", "ext_v",
-                                         "color_std", "frame", "border")} | {"color": np.zeros((0, 3)),
-                                                                              "bbox": (np.zeros(0, int),) * 4}
+        empty = {k: np.zeros(0) for k in ("cnt", "x", "y", "theta", "l1", "l2", "ext_u", "ext_v", "color_std")}
+        return empty | {"label": np.zeros(0, np.intp), "frame": np.zeros(0, np.intp), "border": np.zeros(0, bool),
+                        "color": np.zeros((0, 3)), "bbox": (np.zeros(0, int),) * 4}
     order = np.argsort(lab.astype(np.uint16) if lab.max() < 65536 else lab, kind="stable")
     idx, lab = idx[order], lab[order]
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
