@@ -39,6 +39,7 @@ if [ ! -f "$WORK/train/DONE" ]; then
 fi
 
 step "generating 16 clips of 15 s with G_ema"
+rm -rf "$WORK/generated"  # derived from the checkpoint and the seed: regenerate rather than mix runs
 $VG generate --ckpt "$CKPT" --num 16 --seconds 15 --out "$WORK/generated" --seed 0
 
 step "extracting trajectories from real and generated clips"
