@@ -116,7 +116,13 @@ def run_train(argv: list[str]) -> int:
     cli = TrainCLI(VideoGAN, ShardDataModule, run=False, args=argv, seed_everything_default=0,
                    save_config_kwargs={"overwrite": True}, trainer_defaults={"default_root_dir": "runs/train"},
                    parser_kwargs={"prog": "vgtraj train", "description": TRAIN_HELP})
-    cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=cli.config["ckpt_path"])
+    try:
+        cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=cli.config["ckpt_path"])
+    finally:
+        import wandb
+
+        if wandb.run is not None:  # Lightning leaves it open; the next run in this process would reuse it
+            wandb.finish()
     return 0
 
 
