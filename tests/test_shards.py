@@ -46,3 +46,17 @@ def test_truncated_shard_names_file(tmp_path):
     path.write_bytes(data[: len(data) // 2])
     with pytest.raises(InputError, match="clips-000000.tar"):
         list(iter_clips(path))
+
+
+def test_meta_only_iteration_and_bad_meta_is_named(tmp_path):
+    from vgtraj.shards import iter_samples
+    from vgtraj.shards.reader import sample_meta
+
+    path = tmp_path / "clips-000000.tar"
+    write_shard(path, [_clip(0, t=4)])
+    (clip,) = iter_clips(path, with_frames=False)
+    assert clip.meta["num_frames"] == 4 and clip.frames.shape == (4, 0, 0, 3) and clip.truth is None
+    sample = next(iter_samples(str(path)))
+    sample["meta.json"] = b'{"num_frames": 4}'
+    with pytest.raises(InputError, match=r"clips-000000.tar.*clip clip0000 has no usable meta.*height"):
+        sample_meta(sample)

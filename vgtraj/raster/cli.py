@@ -82,18 +82,15 @@ def cmd_rasterize(args) -> int:
 def shard_info(specs) -> dict:
     """The `vgtraj info --json` record: reads meta only (frames are not decoded)."""
     from vgtraj.errors import InputError
-    from vgtraj.shards.reader import expand_shards, iter_samples
+    from vgtraj.shards.reader import expand_shards, iter_samples, sample_meta
 
     paths = expand_shards(specs)
     frames, sizes, fps, truth = [], set(), set(), []
     for path in paths:
         for sample in iter_samples(path):
-            try:
-                meta = json.loads(sample["meta.json"])
-                frames.append(int(meta["num_frames"]))
-                sizes.add((int(meta["height"]), int(meta["width"])))
-            except (KeyError, ValueError) as exc:
-                raise InputError(path, f"clip {sample['__key__']} has no usable meta: {exc}") from None
+            meta = sample_meta(sample, path)
+            frames.append(meta["num_frames"])
+            sizes.add((meta["height"], meta["width"]))
             fps.add(float(meta.get("fps", 0)))
             truth.append("truth.npz" in sample)
     if not frames:

@@ -43,37 +43,49 @@ def expand_shards(specs: str | os.PathLike | Iterable[str | os.PathLike]) -> lis
     return out
 
 
+def sample_meta(sample: dict, source: str = "<shard>") -> dict:
+    """A raw sample's meta, with the sizes every reader needs (num_frames, height, width) as ints.
+
+    Raises InputError naming the shard and the clip, so callers that skip bad clips can count them.
+    """
+    key = sample.get("__key__", "?")
+    try:
+        meta = json.loads(sample["meta.json"])
+        for name in ("num_frames", "height", "width"):
+            meta[name] = int(meta[name])
+    except (KeyError, ValueError, TypeError) as exc:  # JSONDecodeError is a ValueError
+        raise InputError(sample.get("__url__", source), f"clip {key} has no usable meta: {exc}", record=key) from None
+    return meta
+
+
 def decode_sample(sample: dict, source: str = "<shard>") -> Clip:
     """A raw WebDataset sample (bytes per key) -> Clip; raises InputError naming shard and key."""
     key = sample.get("__key__", "?")
     where = sample.get("__url__", source)
+    meta = sample_meta(sample, source)
     try:
-        meta = json.loads(sample["meta.json"])
         frame_keys = [k for k in sample if k.startswith("frames.")]
         if len(frame_keys) != 1:
             raise ValueError(f"expected one frames.* entry, found {frame_keys}")
-        frames = decode_frames(frame_keys[0], sample[frame_keys[0]], int(meta["height"]), int(meta["num_frames"]))
+        frames = decode_frames(frame_keys[0], sample[frame_keys[0]], meta["height"], meta["num_frames"])
         truth = None
         if "truth.npz" in sample:
             with np.load(io.BytesIO(sample["truth.npz"]), allow_pickle=False) as z:
                 truth = {k: z[k] for k in z.files}
-    except (KeyError, ValueError, OSError, json.JSONDecodeError) as exc:
+    except (KeyError, ValueError, OSError) as exc:
         raise InputError(where, f"clip {key} is unreadable: {exc}", record=key) from None
     return Clip(key=key, frames=frames, meta=meta, truth=truth)
 
 
 def iter_clips(specs, with_frames: bool = True) -> Iterator[Clip]:
-    """Every clip in the shards, in order. ``with_frames=False`` skips frame decoding (meta/truth only)."""
+    """Every clip in the shards, in order. ``with_frames=False`` decodes meta only (no frames, no truth)."""
     for path in expand_shards(specs):
         for sample in iter_samples(path):
             if with_frames:
                 yield decode_sample(sample, path)
                 continue
-            try:
-                meta = json.loads(sample["meta.json"])
-            except (KeyError, json.JSONDecodeError) as exc:
-                raise InputError(path, f"clip {sample['__key__']} has no readable meta: {exc}") from None
-            empty = np.zeros((int(meta.get("num_frames", 0)), 0, 0, 3), np.uint8)
+            meta = sample_meta(sample, path)
+            empty = np.zeros((meta["num_frames"], 0, 0, 3), np.uint8)
             yield Clip(key=sample["__key__"], frames=empty, meta=meta, truth=None)
 
 

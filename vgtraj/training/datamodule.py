@@ -15,7 +15,6 @@ window (and unreadable clips) are skipped and counted; the count travels with ea
 from __future__ import annotations
 
 import itertools
-import json
 import logging
 import random
 from collections.abc import Iterator
@@ -28,6 +27,7 @@ from torch.utils.data import DataLoader, IterableDataset
 
 from vgtraj.errors import InputError, VgtrajError
 from vgtraj.shards import decode_sample, expand_shards, iter_clips
+from vgtraj.shards.reader import sample_meta
 
 log = logging.getLogger(__name__)
 
@@ -140,8 +140,8 @@ class ClipStream(IterableDataset):
 
     def _long_enough(self, sample: dict) -> bool:
         try:
-            return int(json.loads(sample["meta.json"])["num_frames"]) >= self.clip_frames
-        except (KeyError, ValueError, TypeError):
+            return sample_meta(sample)["num_frames"] >= self.clip_frames
+        except InputError:
             return False  # unreadable meta: skipped and counted like a short clip
 
 
