@@ -86,3 +86,19 @@ def test_differentiable_for_r1(config):
     grad, = torch.autograd.grad(y.square().sum(), x, create_graph=True)
     assert torch.isfinite(grad).all() and grad.abs().sum() > 0
     grad.sum().backward()  # double backward works too
+
+
+def test_blur_keeps_mass_spreads_edges_and_is_off_at_zero():
+    from vgtraj.models.augment import blur_video
+
+    x = torch.zeros(2, 3, 4, 40, 30)
+    x[..., 15:25, 10:20] = 1.0  # a box well inside the frame
+    assert blur_video(x, 0.0) is x
+    y = blur_video(x, 2.0)
+    assert y.shape == x.shape
+    assert torch.allclose(y.sum(dim=(-2, -1)), x.sum(dim=(-2, -1)), rtol=1e-4)  # mass kept
+    assert y.max() < 1.0 and y[..., 14, 15].min() > 0.05  # edge softened, spilled outside the box
+    assert torch.equal(y[0], y[1]) and torch.allclose(y[:, :, 0], y[:, :, 3])  # no mixing across clips/frames
+    v = x.clone().requires_grad_(True)
+    (grad,) = torch.autograd.grad(blur_video(v, 1.5)[..., 0, 0].sum(), v)
+    assert grad[..., 0, 0].sum() > 0 and grad[..., 20, 15].abs().sum() == 0  # local, differentiable

@@ -106,12 +106,17 @@ def test_generator_gradients_reach_every_parameter():
     assert not missing
 
 
+@pytest.mark.parametrize("square", [True, False])
 @pytest.mark.parametrize("hw,frames,clip", [((96, 54), 16, 16), ((58, 32), 32, 32), ((32, 18), 16, 12)])
-def test_discriminator_one_logit_per_clip(hw, frames, clip):
+def test_discriminator_one_logit_per_clip(hw, frames, clip, square):
     torch.manual_seed(0)
-    D = Discriminator(*hw, num_frames=frames, width_mult=1 / 16)
-    logits = D(torch.randn(3, 3, clip, *hw))
+    D = Discriminator(*hw, num_frames=frames, width_mult=1 / 16, square=square)
+    video = torch.randn(3, 3, clip, *hw, requires_grad=True)
+    logits = D(video)
     assert logits.shape == (3,) and torch.isfinite(logits).all()
+    assert D.padded == ((max(hw),) * 2 if square else hw)
+    (grad,) = torch.autograd.grad(logits[0], video)  # clip 0's logit sees clip 0 only
+    assert grad[0].abs().sum() > 0 and not grad[1:].any()
 
 
 def test_discriminator_gradients_reach_every_parameter_and_input():

@@ -65,6 +65,22 @@ def test_resume_repeats_the_uninterrupted_run_exactly(run, tmp_path):
             assert torch.equal(pa["exp_avg"], pb["exp_avg"])
 
 
+def test_d_input_blur_fades_linearly_with_clips_seen():
+    import json
+
+    from test_training_fixtures import TINY_GENERATOR
+
+    from vgtraj.training.module import VideoGAN
+
+    model = VideoGAN(raster={"height": 24, "width": 16}, train_frames=8, gen_frames=8, width_mult=1 / 32,
+                     generator=json.loads(TINY_GENERATOR), blur_sigma=4.0, blur_fade_kimg=1.0)
+    sigmas = []
+    for clips in (0, 250, 1000, 5000):
+        model.nimg.fill_(clips)
+        sigmas.append(model.blur_now())
+    assert sigmas == [4.0, 3.0, 0.0, 0.0]
+
+
 class FeatureNet(torch.nn.Module):
     """Stands in for the I3D file's *weights* only: the callback loads it through the real TorchScript path."""
 

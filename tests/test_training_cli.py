@@ -1,5 +1,6 @@
 """The shipped presets parse, `vgtraj train --config cpu_smoke` runs end to end, `vgtraj bench train` reports."""
 
+import csv
 import json
 from pathlib import Path
 
@@ -43,6 +44,15 @@ def test_cpu_smoke_through_the_cli_writes_checkpoint_and_offline_wandb(tmp_path,
     assert (root / "checkpoints" / "last.ckpt").is_file()
     assert list((root / "wandb").glob("offline-run-*"))  # offline run under the run folder
     assert list((root / "samples").glob("iter-*.gif"))
+    # resuming continues the same W&B run and appends to the plain metrics file
+    assert main(["train", "--config", str(preset), "--data.shards", str(shards), "--trainer.max_steps", "3",
+                 "--trainer.default_root_dir", str(root), "--trainer.enable_progress_bar", "false",
+                 "--ckpt_path", str(root / "checkpoints" / "last.ckpt")]) == 0
+    runs = sorted((root / "wandb").glob("offline-run-*"))
+    run_id = (root / "wandb" / "run_id").read_text().strip()
+    assert len(runs) == 2 and all(r.name.endswith("-" + run_id) for r in runs)
+    rows = list(csv.DictReader((root / "metrics.csv").open()))
+    assert [float(r["progress/iteration"]) for r in rows if r.get("loss/G")] == [1.0, 2.0, 3.0]
 
 
 def test_bench_train_reports_clips_per_second(capsys):

@@ -67,6 +67,7 @@ def tiny_train_args(shards: Path, root: Path, max_steps: int, every: int = 2, ex
             "--data.num_workers", "0", "--data.shuffle_buffer", "4", "--model.gen_frames", "10",
             "--model.width_mult", "0.03125", "--model.generator", TINY_GENERATOR, "--model.r1_interval", "2",
             "--model.ema_half_life_kimg", "0.01", "--model.ema_rampup_kimg", "0.005",
+            "--model.blur_sigma", "1.0", "--model.blur_fade_kimg", "0.012",  # fades over 6 iterations
             "--trainer.max_steps", str(max_steps), "--trainer.default_root_dir", str(root),
             "--trainer.accelerator", "cpu", "--trainer.devices", "1", "--trainer.enable_progress_bar", "false",
             "--trainer.enable_model_summary", "false", "--trainer.log_every_n_steps", "1",

@@ -120,3 +120,25 @@ def augment_video(video: torch.Tensor, config: AugmentConfig | None = None,
     if config.time_stretch:
         x = augment_time_stretch(x, generator)
     return x
+
+
+def blur_video(x: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Spatial Gaussian blur (σ in pixels, reflect-padded) of [B,C,T,H,W]; σ <= 0 returns ``x``.
+
+    Blurring both real and generated clips early in training (StyleGAN3's fading D-input blur) makes D
+    judge the coarse layout first, lanes and boxes, before the exact colours and hard edges of the
+    raster, which a young generator cannot match yet.
+    """
+    if sigma <= 0:
+        return x
+    radius = max(1, min(int(3 * sigma + 0.5), (min(x.shape[-2:]) - 1)))
+    taps = torch.arange(-radius, radius + 1, device=x.device, dtype=torch.float32)
+    kernel = torch.exp(-0.5 * (taps / sigma) ** 2)
+    kernel = (kernel / kernel.sum()).to(x.dtype)
+    b, c, t, h, w = x.shape
+    y = x.transpose(1, 2).reshape(b * t * c, 1, h, w)
+    y = torch.nn.functional.pad(y, (radius, radius, radius, radius), mode="reflect")
+    y = torch.nn.functional.conv2d(y, kernel.view(1, 1, -1, 1))
+    y = torch.nn.functional.conv2d(y, kernel.view(1, 1, 1, -1))
+    return y.view(b, t, c, h, w).transpose(1, 2)
+

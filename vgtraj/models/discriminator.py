@@ -1,6 +1,7 @@
 """Spatiotemporal residual discriminator that sees the whole training clip.
 
-The clip is zero-padded to a square, lifted to features by a 1×1×1 conv, then four 3-D residual
+The clip is zero-padded to a square (as in LongVideoGAN; ``square=False`` keeps H×W, which saves
+the padding's compute, 44 % of a 96×54 frame), lifted to features by a 1×1×1 conv, then four 3-D residual
 blocks: the first halves space only, the next three (temporal kernel 5) halve space and time with the
 separable [1,3,3,1] FIR. The epilogue flattens space per time step and runs 1-D convolutions over
 time, then two dense layers give one logit. Clips of another length than ``num_frames`` are resampled
@@ -30,8 +31,8 @@ class DBlock(nn.Module):
         self.down_time = down_time
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = downsample_fir(self.conv2(self.conv1(x)), self.down_time)
-        skip = self.skip(downsample_fir(x, self.down_time))
+        y = downsample_fir(self.conv2(self.conv1(x)), self.down_time, self.training)
+        skip = self.skip(downsample_fir(x, self.down_time, self.training))
         return (y + skip) * (1 / math.sqrt(2))
 
 
@@ -44,17 +45,17 @@ class Discriminator(nn.Module):
 
     def __init__(self, height: int = 96, width: int = 54, num_frames: int = 128, width_mult: float = 1.0,
                  channels=(128, 256, 512, 512), rgb_channels: int = 64, epilogue_channels: int = 512,
-                 dense_channels: int = 512):
+                 dense_channels: int = 512, square: bool = True):
         super().__init__()
         self.height, self.width, self.num_frames = height, width, num_frames
-        self.side = max(height, width)
-        side, frames = self.side, num_frames
+        self.padded = (max(height, width),) * 2 if square else (height, width)
+        rows, cols, frames = *self.padded, num_frames
         for down_time in (False, True, True, True):
-            side, frames = _halve(side), _halve(frames) if down_time else frames
-        if side < 1 or frames < 1:
+            rows, cols, frames = _halve(rows), _halve(cols), _halve(frames) if down_time else frames
+        if min(rows, cols, frames) < 1:
             raise VgtrajError(f"discriminator needs clips of at least 8 frames and 16 px, got {num_frames} "
                               f"frames of {height}x{width}")
-        self.out_side, self.out_frames = side, frames
+        self.out_frames = frames
 
         def scale(c: int) -> int:
             return max(1, round(c * width_mult))
@@ -66,7 +67,7 @@ class Discriminator(nn.Module):
             DBlock(a, b, kt=3 if i == 0 else 5, down_time=i > 0) for i, (a, b) in enumerate(zip(cins, ch)))
         e = scale(epilogue_channels)
         self.epilogue = nn.Sequential(
-            EqConv1d(ch[-1] * side * side, e, 1),  # mixes each time step's flattened space
+            EqConv1d(ch[-1] * rows * cols, e, 1),  # mixes each time step's flattened space
             EqConv1d(e, e, 3),
         )
         self.dense = EqLinear(e * frames, scale(dense_channels), activation="lrelu")
@@ -77,7 +78,7 @@ class Discriminator(nn.Module):
             raise VgtrajError(f"discriminator expects [B,3,T,{self.height},{self.width}], got {tuple(video.shape)}")
         if video.shape[2] < 8:
             raise VgtrajError(f"discriminator needs at least 8 frames, got {video.shape[2]}")
-        pad_h, pad_w = self.side - self.height, self.side - self.width
+        pad_h, pad_w = self.padded[0] - self.height, self.padded[1] - self.width
         x = F.pad(video, (pad_w // 2, pad_w - pad_w // 2, pad_h // 2, pad_h - pad_h // 2))
         x = self.from_rgb(x)
         for block in self.blocks:

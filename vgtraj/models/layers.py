@@ -19,6 +19,16 @@ LRELU_SLOPE = 0.2
 LRELU_GAIN = math.sqrt(2.0)
 
 
+def conv_layout(x: torch.Tensor, training: bool) -> torch.Tensor:
+    """Channels-last for CPU training: oneDNN's 3-D convolutions (backward above all) run 3-7x faster in
+    that layout at the narrow widths the CPU presets use. Modules in eval mode (G_ema, generation) keep
+    the default layout, whose results do not depend on the batch size, so a generated clip is the same
+    whatever ``--batch`` produced it. Other devices keep the layout they were given."""
+    if training and x.device.type == "cpu":
+        return x.contiguous(memory_format=torch.channels_last_3d)
+    return x
+
+
 def count_params(module: nn.Module) -> int:
     """Number of trainable parameters (the figure the benchmarks report)."""
     return sum(p.numel() for p in module.parameters() if p.requires_grad)
@@ -63,7 +73,7 @@ class EqConv3d(nn.Module):
         self.activation = activation
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = F.conv3d(x, self.weight * self.weight_gain, self.bias, padding=self.padding)
+        x = F.conv3d(conv_layout(x, self.training), self.weight * self.weight_gain, self.bias, padding=self.padding)
         return activate(x, self.activation)
 
 
@@ -107,7 +117,7 @@ class ModConv3d(nn.Module):
         kt, kh, kw = self.kernel
         styles = self.affine(w.transpose(1, 2)).transpose(1, 2)  # [B,Cin,T]
         weight = self.weight * self.weight_gain
-        y = F.conv3d(x * styles[..., None, None], weight, padding=(0, kh // 2, kw // 2))
+        y = F.conv3d(conv_layout(x * styles[..., None, None], self.training), weight, padding=(0, kh // 2, kw // 2))
         if self.demodulate:
             t_out = y.shape[2]
             s_out = styles[:, :, kt // 2: kt // 2 + t_out]  # style at each output step's centre
@@ -147,7 +157,7 @@ def center_crop(x: torch.Tensor, height: int, width: int) -> torch.Tensor:
 _FIR_1331 = torch.tensor([1.0, 3.0, 3.0, 1.0]) / 8.0
 
 
-def downsample_fir(x: torch.Tensor, time: bool) -> torch.Tensor:
+def downsample_fir(x: torch.Tensor, time: bool, training: bool = False) -> torch.Tensor:
     """×2 downsampling of [B,C,T,H,W] in space (and time if asked) with the separable [1,3,3,1] FIR."""
     f = _FIR_1331.to(device=x.device, dtype=x.dtype)
     ft = f if time else torch.ones(1, device=x.device, dtype=x.dtype)
@@ -156,4 +166,4 @@ def downsample_fir(x: torch.Tensor, time: bool) -> torch.Tensor:
     weight = kernel[None, None].expand(c, 1, *kernel.shape)
     padding = (1 if time else 0, 1, 1)
     stride = (2 if time else 1, 2, 2)
-    return F.conv3d(x, weight, stride=stride, padding=padding, groups=c)
+    return F.conv3d(conv_layout(x, training), weight, stride=stride, padding=padding, groups=c)

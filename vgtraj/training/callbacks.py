@@ -34,13 +34,51 @@ def checkpoint_callback(root: str, every: int) -> ModelCheckpoint:
                                auto_insert_metric_name=False)
 
 
-def wandb_logger(root: str, project: str, name: str | None = None):
-    """Offline unless the user configured W&B (``WANDB_MODE=online`` or an API key); runs under ``root/wandb``."""
+def wandb_logger(root: str, project: str, name: str | None = None, resume: bool = False):
+    """Offline unless the user configured W&B (``WANDB_MODE=online`` or an API key); runs under ``root/wandb``.
+
+    The run id is kept in ``root/wandb/run_id``; a resumed training (``resume``) logs to the same W&B run
+    (online it continues the run; offline, ``wandb sync`` of both offline folders lands in one run).
+    """
     from lightning.pytorch.loggers import WandbLogger
 
     mode = os.environ.get("WANDB_MODE", "online" if os.environ.get("WANDB_API_KEY") else "offline")
-    Path(root).mkdir(parents=True, exist_ok=True)
-    return WandbLogger(project=project, name=name, save_dir=root, offline=mode != "online", log_model=False)
+    id_file = Path(root) / "wandb" / "run_id"
+    id_file.parent.mkdir(parents=True, exist_ok=True)
+    if resume and id_file.is_file():
+        run_id = id_file.read_text().strip()
+    else:
+        import secrets
+
+        run_id = secrets.token_hex(4)  # W&B run ids: short, lower-case alphanumerics
+        id_file.write_text(run_id + "\n")
+    return WandbLogger(project=project, name=name, save_dir=root, offline=mode != "online", log_model=False,
+                       id=run_id, resume="allow")
+
+
+def csv_logger(root: str):
+    """Every logged scalar as ``root/metrics.csv``, readable without W&B; a resumed run appends to it
+    (Lightning's CSVLogger deletes an existing file, so its writer is told to keep it)."""
+    import csv
+
+    from lightning.pytorch.loggers import CSVLogger
+    from lightning.pytorch.loggers.csv_logs import ExperimentWriter
+
+    class AppendingWriter(ExperimentWriter):
+        def _check_log_dir_exists(self) -> None:  # keep the previous rows and their columns
+            if os.path.isfile(self.metrics_file_path):
+                with open(self.metrics_file_path, newline="") as f:
+                    self.metrics_keys = sorted(next(csv.reader(f), []))
+
+    class AppendingCSVLogger(CSVLogger):
+        @property
+        def experiment(self):
+            if self._experiment is None:
+                self._fs.makedirs(self.root_dir, exist_ok=True)
+                self._experiment = AppendingWriter(log_dir=self.log_dir)
+            return self._experiment
+
+    return AppendingCSVLogger(save_dir=root, name="", version="")
 
 
 def panel_frames(real: torch.Tensor, fake: torch.Tensor) -> np.ndarray:

@@ -66,7 +66,7 @@ TRAIN_HELP = """Presets live in conf/train/ (cpu_smoke, demo, paper, paper_4gpu,
 trainer.max_steps counts training iterations (VideoGAN keeps global_step = G steps).
 Outputs under trainer.default_root_dir: checkpoints/last.ckpt + iter-*.ckpt, samples/*.gif, wandb/ (offline
 unless WANDB_MODE=online or WANDB_API_KEY is set; upload later with `wandb sync DIR/wandb/offline-run-*`),
-config.yaml (the resolved config). Resume with --ckpt_path DIR/checkpoints/last.ckpt."""
+metrics.csv (every logged scalar), config.yaml (the resolved config). Resume with --ckpt_path DIR/checkpoints/last.ckpt."""
 
 
 def quiet_known_warnings() -> None:
@@ -84,7 +84,13 @@ def run_train(argv: list[str]) -> int:
 
     from lightning.pytorch.cli import LightningCLI
 
-    from vgtraj.training.callbacks import FVDCallback, SamplePanel, checkpoint_callback, wandb_logger
+    from vgtraj.training.callbacks import (
+        FVDCallback,
+        SamplePanel,
+        checkpoint_callback,
+        csv_logger,
+        wandb_logger,
+    )
     from vgtraj.training.datamodule import ShardDataModule
     from vgtraj.training.module import VideoGAN
 
@@ -107,7 +113,9 @@ def run_train(argv: list[str]) -> int:
             self.config_init["trainer"]["default_root_dir"] = root
             self.trainer_defaults["callbacks"] = [checkpoint_callback(root, run["checkpoint_every"])]
             if self.config_init["trainer"].get("logger") in (None, True):
-                kwargs["logger"] = wandb_logger(root, run["project"], run["name"]) if run["wandb"] else False
+                resume = self.config_init.get("ckpt_path") is not None
+                wandb = [wandb_logger(root, run["project"], run["name"], resume)] if run["wandb"] else []
+                kwargs["logger"] = [*wandb, csv_logger(root)]
             return super().instantiate_trainer(**kwargs)
 
     # argv comes from `vgtraj train ...` (sys.argv stays whole so DDP can relaunch the same command)

@@ -54,6 +54,9 @@ class VideoGAN(L.LightningModule):
         beta1, beta2: Adam betas.
         r1_gamma, r1_interval: R1 weight and laziness (0 disables R1).
         ema_half_life_kimg, ema_rampup_kimg: G_ema half-life in thousands of clips, linear ramp-up.
+        blur_sigma, blur_fade_kimg: Gaussian blur (pixels) of every D input at the start, fading
+            linearly to none over ``blur_fade_kimg`` (StyleGAN3's D-input blur; 0 = off): D compares
+            coarse layout first, which speeds up short runs.
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -62,7 +65,7 @@ class VideoGAN(L.LightningModule):
                  discriminator: dict | None = None, augment: dict | None = None, lr_g: float = 0.003,
                  lr_d: float = 0.002, beta1: float = 0.0, beta2: float = 0.99, r1_gamma: float = 1.0,
                  r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
-                 seed: int = 0):
+                 blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, seed: int = 0):
         super().__init__()
         from vgtraj.models import AugmentConfig, Discriminator
 
@@ -94,10 +97,17 @@ class VideoGAN(L.LightningModule):
         if "16" in precision and "bf16" not in precision:
             raise VgtrajError(f"precision {precision} needs a grad scaler for R1; use bf16-mixed or 32-true")
 
-    def _augment(self, video: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
-        from vgtraj.models import augment_video
+    def blur_now(self) -> float:
+        """D-input blur σ at the current clip count (linear fade, see ``blur_sigma``)."""
+        h = self.hparams
+        if h.blur_sigma <= 0 or h.blur_fade_kimg <= 0:
+            return 0.0
+        return h.blur_sigma * max(0.0, 1.0 - float(self.nimg) / (1000.0 * h.blur_fade_kimg))
 
-        return augment_video(video, self.augment_cfg, generator=gen)
+    def _augment(self, video: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
+        from vgtraj.models.augment import augment_video, blur_video
+
+        return augment_video(blur_video(video, self.blur_now()), self.augment_cfg, generator=gen)
 
     def _fake(self, batch: int, gen: torch.Generator) -> torch.Tensor:
         """G's clips [B,3,train_frames,H,W]: ``gen_frames`` synthesised, a random window per clip kept."""
@@ -153,7 +163,8 @@ class VideoGAN(L.LightningModule):
         self.last_real = real.detach()
         metrics = {"loss/G": loss_g.detach(), "loss/D": loss_d.detach(),
                    "scores/real": logits_real.detach().mean(), "scores/fake": logits_fake.detach().mean(),
-                   "progress/kimg": self.nimg.float() / 1000.0, "progress/iteration": float(iteration + 1)}
+                   "progress/kimg": self.nimg.float() / 1000.0, "progress/iteration": float(iteration + 1),
+                   "progress/blur_sigma": self.blur_now()}
         if r1 is not None:
             metrics["loss/R1"] = r1
         self.log_dict(metrics, prog_bar=False, on_step=True, on_epoch=False)
