@@ -207,3 +207,22 @@ def test_changed_parameters_refuse_to_resume_into_old_shards(tmp_path):
     build_dataset([scenes], tmp_path / "ds", NATURAL, clips_per_shard=2, progress=False)
     with pytest.raises(VgtrajError, match="other inputs or parameters"):
         build_dataset([scenes], tmp_path / "ds", load_raster_config(NATURAL, lane_width_m=2.0), progress=False)
+
+
+def test_info_into_a_closed_pipe_is_quiet(tmp_path):
+    """`vgtraj info ... | head -1`: once the reader has gone, no traceback and exit 0."""
+    import os
+    import subprocess
+    import sys
+
+    sc = make_scene(seconds=2.0)
+    write_shard(tmp_path / "real" / "clips-000000.tar", [SceneRenderer(sc, CFG).render(0, 10)])
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before the first line is written
+    try:
+        done = subprocess.run([sys.executable, "-m", "vgtraj.cli", "info", str(tmp_path / "real")],
+                              stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=60,
+                              env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    finally:
+        os.close(write_end)
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
