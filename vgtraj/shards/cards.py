@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vgtraj.fileio import atomic_write
+
 _HIST = 64  # agents-per-frame histogram bins (the last one collects everything above)
 _LIGHTS = {1: "red", 2: "yellow", 3: "green"}
 
@@ -116,7 +118,4 @@ def write_card(path: str | os.PathLike, manifest: dict) -> None:
         "(e.g. the Waymo Open Dataset licence for WOMD scenes).",
         "",
     ]
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("\n".join(lines))
-    os.replace(tmp, path)
+    atomic_write(path, "\n".join(lines))

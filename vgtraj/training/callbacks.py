@@ -5,6 +5,7 @@ All intervals count iterations (``trainer.global_step``, which VideoGAN keeps eq
 
 from __future__ import annotations
 
+import csv
 import json
 import logging
 import os
@@ -14,6 +15,10 @@ import lightning as L
 import numpy as np
 import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.loggers import CSVLogger
+from lightning.pytorch.loggers.csv_logs import ExperimentWriter
+
+from vgtraj.fileio import atomic_path
 
 log = logging.getLogger(__name__)
 
@@ -56,29 +61,27 @@ def wandb_logger(root: str, project: str, name: str | None = None, resume: bool 
                        id=run_id, resume="allow")
 
 
-def csv_logger(root: str):
-    """Every logged scalar as ``root/metrics.csv``, readable without W&B; a resumed run appends to it
-    (Lightning's CSVLogger deletes an existing file, so its writer is told to keep it)."""
-    import csv
+class _AppendingWriter(ExperimentWriter):
+    """Lightning's CSV writer deletes an existing metrics.csv; this one keeps its rows and columns."""
 
-    from lightning.pytorch.loggers import CSVLogger
-    from lightning.pytorch.loggers.csv_logs import ExperimentWriter
+    def _check_log_dir_exists(self) -> None:
+        if os.path.isfile(self.metrics_file_path):
+            with open(self.metrics_file_path, newline="") as f:
+                self.metrics_keys = sorted(next(csv.reader(f), []))
 
-    class AppendingWriter(ExperimentWriter):
-        def _check_log_dir_exists(self) -> None:  # keep the previous rows and their columns
-            if os.path.isfile(self.metrics_file_path):
-                with open(self.metrics_file_path, newline="") as f:
-                    self.metrics_keys = sorted(next(csv.reader(f), []))
 
-    class AppendingCSVLogger(CSVLogger):
-        @property
-        def experiment(self):
-            if self._experiment is None:
-                self._fs.makedirs(self.root_dir, exist_ok=True)
-                self._experiment = AppendingWriter(log_dir=self.log_dir)
-            return self._experiment
+class _AppendingCSVLogger(CSVLogger):
+    @property
+    def experiment(self) -> _AppendingWriter:
+        if self._experiment is None:
+            self._fs.makedirs(self.root_dir, exist_ok=True)
+            self._experiment = _AppendingWriter(log_dir=self.log_dir)
+        return self._experiment
 
-    return AppendingCSVLogger(save_dir=root, name="", version="")
+
+def csv_logger(root: str) -> CSVLogger:
+    """Every logged scalar as ``root/metrics.csv``, readable without W&B; a resumed run appends to it."""
+    return _AppendingCSVLogger(save_dir=root, name="", version="")
 
 
 def panel_frames(real: torch.Tensor, fake: torch.Tensor) -> np.ndarray:
@@ -99,9 +102,8 @@ def save_gif(frames: np.ndarray, path: Path, fps: float, scale: int = 3) -> None
     from PIL import Image
 
     images = [Image.fromarray(f).resize((f.shape[1] * scale, f.shape[0] * scale), Image.NEAREST) for f in frames]
-    tmp = path.with_suffix(".tmp.gif")
-    images[0].save(tmp, save_all=True, append_images=images[1:], duration=max(20, int(1000 / fps)), loop=0)
-    os.replace(tmp, path)
+    with atomic_path(path, suffix=".gif") as tmp:  # Pillow picks the format from the extension
+        images[0].save(tmp, save_all=True, append_images=images[1:], duration=max(20, int(1000 / fps)), loop=0)
 
 
 class SamplePanel(L.Callback):
