@@ -1,6 +1,6 @@
 # demo: CPU, stops after 10 minutes of training (trainer.max_time) whatever the machine's speed.
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below); losses in metrics.csv.
-# What 10 minutes buys here (2 vCPUs, 850-1200 iterations): white background, a sharp dark ego box at
+# What 10 minutes buys here (2 vCPUs, 790-920 iterations measured): white background, a sharp dark ego box at
 # the centre, faint vertical lane smears; lanes and other agents' boxes need longer runs (see README,
 # "How far the demo gets"), e.g. --trainer.max_time 00:00:35:00 --ckpt_path .../last.ckpt continues.
 #   vgtraj train --config conf/train/demo.yaml --data.shards runs/demo/shards
