@@ -1,0 +1,58 @@
+"""Structural measures: real-looking clips read as traffic; blank, noise and collapsed sets do not."""
+
+import numpy as np
+import pytest
+
+from vgtraj.errors import InputError
+from vgtraj.extract.synth import traffic_clips
+from vgtraj.metrics.structure import KEYS, structural_stats
+
+
+@pytest.fixture(scope="module")
+def real():
+    clips = traffic_clips(6, seed=3, num_frames=20)
+    arr = np.stack([c.frames for c in clips])
+    return arr, clips[0].meta, structural_stats(arr, clips[0].meta)
+
+
+def test_real_clips_read_as_traffic(real):
+    arr, meta, stats = real
+    assert set(stats) == set(KEYS)
+    assert stats["ego_present"] > 0.95
+    assert stats["agents_per_frame"] > 2  # lead, oncoming, parked cars and a pedestrian in view
+    assert 0.05 < stats["lane_share"] < 0.5
+    assert stats["lights_per_frame"] > 0.2  # the light leaves the window as the ego drives past
+    assert stats["diversity"] is None  # no reference given
+    again = structural_stats(arr[::2], meta, reference=stats)
+    assert 0.6 < again["diversity"] < 1.5  # a subset of the same set is about as varied
+
+
+def test_blank_noise_and_collapsed_sets_score_differently(real):
+    arr, meta, stats = real
+    blank = structural_stats(np.full_like(arr, 255), meta, reference=stats)
+    assert blank["ego_present"] == blank["agents_per_frame"] == blank["lane_share"] == 0
+    assert blank["diversity"] == 0 and blank["temporal_l1"] == 0
+    noise = structural_stats(np.random.default_rng(0).integers(0, 256, arr.shape, dtype=np.uint8), meta,
+                             reference=stats)
+    assert noise["ego_present"] == 0 and noise["lane_share"] < 0.02
+    assert noise["agents_per_frame"] < 0.2 * stats["agents_per_frame"]
+    assert noise["unknown_per_frame"] > 10 * max(stats["unknown_per_frame"], 0.1)
+    collapsed = structural_stats(np.repeat(arr[:1], len(arr), 0), meta, reference=stats)
+    assert collapsed["diversity"] == 0 and collapsed["ego_present"] > 0.95
+    frozen = structural_stats(np.repeat(arr[:, :1], arr.shape[1], 1), meta, reference=stats)
+    assert frozen["temporal_l1"] == 0 and stats["temporal_l1"] > 0
+
+
+def test_ego_must_have_the_size_of_a_car(real):
+    arr, meta, _ = real
+    big = arr.copy()
+    h, w = arr.shape[2:4]
+    big[:, :, h // 2 - 20:h // 2 + 20, w // 2 - 12:w // 2 + 12] = 0  # an 8 x 4.8 m black square (38 m^2)
+    assert structural_stats(big, meta)["ego_present"] == 0
+
+
+def test_bad_input_is_named():
+    with pytest.raises(InputError, match="uint8"):
+        structural_stats(np.zeros((2, 3, 8, 8, 3), np.float32))
+    with pytest.raises(InputError, match=r"\[N,T,H,W,3\]"):
+        structural_stats(np.zeros((2, 3, 8, 8), np.uint8))

@@ -1,0 +1,112 @@
+"""Structural read of a set of clips: does it show traffic at all (ego, agents, lanes), and is it varied?
+
+The divergences of ``evaluate`` need tracks; these measures need none, so they give a learning signal
+from the first iterations of a GAN run (blurry samples have no tracks, but a lane-grey share or an
+ego blob can already be counted). Used by the ``SceneStatsEval`` callback and ``vgtraj bench learn``.
+
+Measures (the palette is the clip meta's, else the paper's):
+
+* ``agents_per_frame``: flat-coloured box-shaped blobs per frame, the project's own detector
+  (``vgtraj.extract.detect``, category ``agent``), read without the renderer's ``agent_colors`` hint.
+* ``ego_present``: share of frames with the ego: a dark blob at the image centre (detector category
+  ``ego``) whose area lies in ``ego_area_m2`` and whose rectangularity is at least ``ego_min_rect``.
+* ``lane_share``: share of pixels within ``lane_tol`` (per channel, 0..255) of the lane grey.
+* ``pairwise_l1``: mean absolute difference (0..1) between the frames of different clips at the same
+  time index; ``diversity`` is that figure over the ``reference`` set's (real clips: ~1; samples
+  collapsed onto one clip: ~0). ``temporal_l1``: the same between consecutive frames of one clip
+  (frozen clips: 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vgtraj.errors import InputError
+
+KEYS = ("clips", "frames", "agents_per_frame", "ego_present", "lane_share", "lights_per_frame",
+        "unknown_per_frame", "pairwise_l1", "temporal_l1", "diversity")
+
+
+@dataclass
+class StructureConfig:
+    lane_tol: int = 20  # lane grey +- this per channel; the palette's white is 55 away, black 200
+    ego_area_m2: tuple[float, float] = (3.0, 20.0)  # WOMD/nuScenes egos are ~4.6 x 1.9 m (~9 m^2)
+    ego_min_rect: float = 0.6
+    max_pair_clips: int = 32  # pairwise L1 on at most this many clips ...
+    max_pair_frames: int = 16  # ... and this many time indices (evenly spaced), so cost stays bounded
+
+
+def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict | None = None,
+                     config: StructureConfig | None = None) -> dict:
+    """Structural measures of clips ``[N,T,H,W,3]`` uint8 (``meta``: raster meta with ``palette``, ppm).
+
+    ``reference``: the result of this function on the real clips; gives ``diversity`` (else None).
+    Returns a dict with the keys of ``KEYS`` (floats; counts as ints).
+    """
+    from vgtraj.extract.detect import AGENT, EGO, LIGHT, UNKNOWN, DetectConfig, detect_clip, palette_of
+
+    cfg = config or StructureConfig()
+    clips = _check(clips_uint8)
+    n, t, h, w, _ = clips.shape
+    meta = dict(meta or {})
+    meta.pop("agent_colors", None)  # real and generated clips are read alike
+    meta.update(height=h, width=w)
+    det_cfg = DetectConfig()
+    pal = palette_of(meta, det_cfg)
+    ppm = float(meta.get("ppm", det_cfg.default_ppm))
+    px_area = 1.0 / (float(meta.get("ppm_along", ppm)) * float(meta.get("ppm_across", ppm)))
+    counts = {AGENT: 0, LIGHT: 0, UNKNOWN: 0}
+    ego_frames = 0
+    for i in range(n):
+        det = detect_clip(clips[i], meta, det_cfg, where=f"clip {i}")
+        cat = det["category"]
+        for c in counts:
+            counts[c] += int(np.count_nonzero(cat == c))
+        ego = (cat == EGO) & (det["area"] >= cfg.ego_area_m2[0]) & (det["area"] <= cfg.ego_area_m2[1]) & (
+            det["rectangularity"] >= cfg.ego_min_rect) & (det["area"] >= 4 * px_area)
+        ego_frames += np.unique(det["frame"][ego]).size
+    frames = n * t
+    lane = np.asarray(pal["lane"], np.int16)
+    near = np.ones(clips.shape[:-1], bool)
+    for k in range(3):  # channel by channel: no [N,T,H,W,3] int16 temporary
+        near &= np.abs(clips[..., k].astype(np.int16) - lane[k]) <= cfg.lane_tol
+    pair = _pairwise_l1(clips, cfg)
+    temporal = float(np.abs(np.diff(clips.astype(np.int16), axis=1)).mean() / 255.0) if t > 1 else 0.0
+    diversity = None
+    if reference is not None and reference.get("pairwise_l1"):
+        diversity = pair / reference["pairwise_l1"] if pair is not None else None
+    return {
+        "clips": n, "frames": frames,
+        "agents_per_frame": counts[AGENT] / frames, "ego_present": ego_frames / frames,
+        "lane_share": float(near.mean()), "lights_per_frame": counts[LIGHT] / frames,
+        "unknown_per_frame": counts[UNKNOWN] / frames, "pairwise_l1": pair, "temporal_l1": temporal,
+        "diversity": diversity,
+    }
+
+
+def _check(clips) -> np.ndarray:
+    arr = clips if isinstance(clips, np.ndarray) else np.stack([np.asarray(c) for c in clips])
+    if arr.ndim == 4:  # one clip
+        arr = arr[None]
+    if arr.ndim != 5 or arr.shape[-1] != 3 or 0 in arr.shape:
+        raise InputError("<clips>", f"structural_stats needs uint8 clips [N,T,H,W,3], got shape {arr.shape}")
+    if arr.dtype != np.uint8:
+        raise InputError("<clips>", f"structural_stats needs uint8 clips, got dtype {arr.dtype}")
+    return arr
+
+
+def _pairwise_l1(clips: np.ndarray, cfg: StructureConfig) -> float | None:
+    """Mean |a - b| / 255 over pairs of different clips, frame t against frame t (None for one clip)."""
+    n, t = clips.shape[:2]
+    if n < 2:
+        return None
+    pick = np.unique(np.linspace(0, n - 1, min(n, cfg.max_pair_clips)).round().astype(int))
+    times = np.unique(np.linspace(0, t - 1, min(t, cfg.max_pair_frames)).round().astype(int))
+    sub = clips[pick][:, times].reshape(len(pick), -1).astype(np.int16)
+    total, pairs = 0.0, 0
+    for i in range(len(pick) - 1):
+        total += float(np.abs(sub[i + 1:] - sub[i]).mean(1).sum())
+        pairs += len(pick) - 1 - i
+    return total / pairs / 255.0
