@@ -50,7 +50,10 @@ def test_cpu_smoke_through_the_cli_writes_checkpoint_and_offline_wandb(tmp_path,
                  "--ckpt_path", str(root / "checkpoints" / "last.ckpt")]) == 0
     runs = sorted((root / "wandb").glob("offline-run-*"))
     run_id = (root / "wandb" / "run_id").read_text().strip()
-    assert len(runs) == 2 and all(r.name.endswith("-" + run_id) for r in runs)
+    # compare the run ids W&B recorded (run-<id>.wandb), not folder names: two runs started in the same
+    # second get one folder name, and W&B appends "-1" to the second
+    logged_ids = [f.stem.removeprefix("run-") for r in runs for f in r.glob("run-*.wandb")]
+    assert len(runs) == 2 and logged_ids == [run_id, run_id]
     rows = list(csv.DictReader((root / "metrics.csv").open()))
     assert [float(r["progress/iteration"]) for r in rows if r.get("loss/G")] == [1.0, 2.0, 3.0]
 
