@@ -47,9 +47,9 @@ def test_touching_agents_of_different_colours_are_separated():
     rows = _rows(det, 0, AGENT)
     assert len(rows) == 2
     assert sorted(np.round(det["y"][rows]).tolist()) == [-1.0, 1.0]
-    clip.meta.pop("agent_colors")  # generated clips carry no colour list: k-means splits them
-    det = detect_clip(clip.frames, clip.meta)
-    assert len(_rows(det, 0, AGENT)) == 2
+    clip.meta["agent_colors"] = {"a": [0, 0, 0], "b": [0, 0, 0]}  # a wrong hint changes nothing: never read
+    det_hint = detect_clip(clip.frames, clip.meta)
+    assert all(np.array_equal(det_hint[k], det[k]) for k in ("x", "y", "category"))
     queue = [Box(f"q{k}", np.array([4.5 * k - 4.5]), np.array([-2.5]), np.array([0.0]), 4.5, 1.9, c)
              for k, c in enumerate([(60, 90, 220), (200, 60, 200), (60, 200, 230)])]  # bumper to bumper
     det = detect_clip(render(queue, [], 1).frames)  # no colour list: k-means picks 3 clusters

@@ -49,7 +49,7 @@ def test_roundtrip_help_states_gate_and_border_rule(capsys):
     except SystemExit:
         pass
     text = capsys.readouterr().out
-    assert "--gate" in text and "fully inside the frame" in text and "metres" in text
+    assert "--gate" in text and "clipped to the frame" in text and "metres" in text and "--min-visible" in text
 
 
 def test_bench_extract_prints_json(tmp_path, capsys):
@@ -61,11 +61,14 @@ def test_bench_extract_prints_json(tmp_path, capsys):
 
 def test_roundtrip_json_line_on_a_real_scene(real_data, capsys):
     scene = sorted(real_data.glob("waymo_*.pkl"))[:1] or sorted(real_data.iterdir())[:1]
-    assert main(["roundtrip", str(scene[0]), "--json"]) == 0
+    assert main(["roundtrip", str(scene[0]), "--json", "--lights-every", "15"]) == 0
     line = capsys.readouterr().out.strip().splitlines()[-1]
     result = json.loads(line)
     keys = {"clips", "frames", "gt_objects", "precision", "recall", "mota", "idf1", "id_switches", "pos_rmse_m",
-            "size_rel_err", "speed_rmse_mps", "accel_rmse_mps2", "light_state_acc", "by_type"}
+            "size_rel_err", "speed_rmse_mps", "accel_rmse_mps2", "light_state_acc", "by_type", "scored_fraction",
+            "ego_speed_rmse_mps", "by_visibility"}
     assert keys <= set(result) and result["clips"] == 1
-    assert set(result["by_type"]) == {"pedestrian", "cyclist", "ego"}
-    assert keys - {"clips", "frames", "light_state_acc", "by_type"} <= set(result["by_type"]["ego"])
+    assert set(result["by_type"]) == {"vehicle", "pedestrian", "cyclist", "ego"}
+    assert set(result["by_visibility"]) == {"full", "ge_50", "lt_50"}
+    assert result["lights_added"] == {"every_m": 15.0} and result["light_state_acc"] is not None
+    assert {"precision", "recall", "mota", "pos_rmse_m"} <= set(result["by_visibility"]["lt_50"])

@@ -8,14 +8,19 @@ import json
 ROUNDTRIP_HELP = """\
 Rasterize real scenes (each scene whole, not cut into clips), extract them, compare with the truth.
 
-Matching: per frame, ground-truth box centres vs detected centres by Euclidean distance in ego-frame
-metres, Hungarian assignment, gate --gate metres (default 1.0).
-Border rule: only ground-truth boxes fully inside the frame are scored; detections matched to a box
-cut by the border (or whose centre lies inside such a box), and to agents of type "other", are
-ignored. Lights are scored when their disc is fully inside the frame.
-Headline figures are over non-ego vehicles; by_type repeats them for pedestrians, cyclists and the
-ego. MOTA / IDF1 / id switches from py-motmetrics. Speed/acceleration errors compare each matched
-detection's relative speed / acceleration with the same Savitzky-Golay dynamics on the truth.
+Visible parts: every ground-truth box is clipped to the frame; its visible share, centroid and size
+are what a detection is compared with. Scored: every non-ego vehicle, pedestrian and cyclist with a
+visible share >= --min-visible (default 0.25), reported together (the headline) and per visibility
+bucket (by_visibility: full, ge_50 = [50 %, 100 %), lt_50 = [min, 50 %)) and per type (by_type).
+Don't-care: type "other" and boxes below --min-visible. Any other detection is a false positive.
+scored_fraction = scored boxes / non-ego boxes at least partly in the frame.
+Matching: per frame, visible centres vs detected centres by Euclidean distance in ego-frame metres,
+Hungarian assignment, gate --gate metres (default 1.0); continuing a track's previous pairing costs
+one gate less. That one matching gives precision, recall, MOTA = 1 - (FN + FP + IDSW)/GT, id switches,
+IDF1, position, size, speed (rel_vx: signed, along the ego heading) and acceleration errors.
+Lights are scored when at least half the disc is in the frame. ego_speed_rmse_mps: the lights-based
+ego speed against the true one. --lights-every M adds signals beside each ego path every M metres
+(for scenes whose own signals never come into view; the output says lights_added).
 """
 
 
@@ -39,6 +44,10 @@ def register(commands, bench) -> None:
     rt.add_argument("--seed", type=int, default=0, help="agent colour seed (default 0)")
     rt.add_argument("--failures", default=None, metavar="DIR",
                     help="save frame strips of missed / false detections as PNGs here")
+    rt.add_argument("--min-visible", type=float, default=0.25,
+                    help="smallest visible share of a box that is scored (default 0.25)")
+    rt.add_argument("--lights-every", type=float, default=None, metavar="M",
+                    help="add signals beside each ego path every M metres (validates lights and ego speed)")
     rt.add_argument("--json", action="store_true", help="print the figures as one JSON line")
     rt.set_defaults(func=_roundtrip)
 
@@ -69,7 +78,8 @@ def _extract(args) -> int:
 def _roundtrip(args) -> int:
     from vgtraj.metrics.roundtrip import run_roundtrip
 
-    summary = run_roundtrip(args.inputs, args.config, args.gate, args.seed, args.failures, progress=not args.json)
+    summary = run_roundtrip(args.inputs, args.config, args.gate, args.seed, args.failures, progress=not args.json,
+                            min_visible=args.min_visible, lights_every_m=args.lights_every)
     if args.json:
         print(json.dumps(summary, sort_keys=True))
     else:

@@ -20,7 +20,9 @@ between frames, so masks, morphology and connected components never leak across 
    (area / principal-frame bounding box) and circularity (``A / (2*pi*(l1+l2))``: 1 for a disc, 0.95
    for a square, lower for elongated shapes).
 5. Touching agents of different colours are split by colour: a blob whose colour spread is large is
-   re-segmented by nearest agent colour (``meta["agent_colors"]`` when present, else k-means).
+   re-segmented by k-means on its pixels' colours. The renderer's ``meta["agent_colors"]`` is never
+   read: generated clips have no such list, and real and generated clips must be extracted alike
+   (otherwise the round trip would validate a detector the generated clips never get).
 6. Categories: ``ego`` (dark blob at the image centre), ``agent``, ``light`` (with state) and ``unknown``
    (area outside the category's range, failed shape test, or not one flat colour). Blobs cut by the
    border get looser shape tests (``touches_border`` marks them); blobs below ``min_blob_px`` are
@@ -282,7 +284,7 @@ def _colour_clusters(pix: np.ndarray, seed: int, config: DetectConfig, max_k: in
     return last
 
 
-def _split_by_color(labels, n, stats, rgb, agent_colors, config) -> bool:
+def _split_by_color(labels, n, stats, rgb, config) -> bool:
     """Re-segment multi-coloured agent blobs in place (new labels from ``n`` up); True if any split."""
     mixed = np.flatnonzero((stats["color_std"] > config.split_color_std) & (stats["cnt"] >= 2 * config.min_blob_px))
     split = False
@@ -292,12 +294,9 @@ def _split_by_color(labels, n, stats, rgb, agent_colors, config) -> bool:
         sub = labels[r0[i]:r1[i], c0[i]:c1[i]]
         region = sub == lab
         pix = rgb[r0[i]:r1[i], c0[i]:c1[i]][region].astype(np.float32)
-        if agent_colors is not None and len(agent_colors):
-            assign = np.linalg.norm(pix[:, None, :] - agent_colors[None], axis=2).argmin(1)
-        else:
-            assign = _colour_clusters(pix, int(lab), config)
-            if assign is None:
-                continue
+        assign = _colour_clusters(pix, int(lab), config)
+        if assign is None:
+            continue
         groups = np.unique(assign)
         for g in groups[1:]:  # the first colour keeps the old label
             part = np.zeros(region.shape, np.uint8)
@@ -328,13 +327,31 @@ def _centre_cut_discs(st: dict, lights: np.ndarray, hp: int, geo: Geometry, conf
     st["y"] = np.where(fix_y, y, st["y"])
 
 
+def _cut_anchors(st: dict, hp: int, geo: Geometry):
+    """Which frame edges a blob touches (bits: 1 top, 2 bottom, 4 left, 8 right) and a point that moves
+    with the object while it stays cut the same way.
+
+    The visible part's centroid of a box entering the frame moves at half the box's speed; its edge
+    away from the cut moves with the box. So along a cut axis the anchor is that far edge (cut on one
+    side only; cut on both, nothing along that axis moves with the object and the centroid is kept).
+    """
+    r0, r1, c0, c1 = st["bbox"]  # exclusive ends, rows in the tall image
+    top, bottom = r0 % hp == 0, (r1 - 1) % hp == geo.height - 1
+    left, right = c0 == 0, c1 == geo.width
+    cut = (top * 1 + bottom * 2 + left * 4 + right * 8).astype(np.int8)
+    row = np.where(top & ~bottom, (r1 - 1) % hp + 1, np.where(bottom & ~top, r0 % hp, np.nan))
+    col = np.where(left & ~right, c1, np.where(right & ~left, c0, np.nan))
+    ax, ay = geo.to_metres(row, col)
+    return cut, np.where(np.isfinite(ax), ax, st["x"]), np.where(np.isfinite(ay), ay, st["y"])
+
+
 def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = None, where: str = "<clip>") -> dict:
     """All objects in every frame of a clip -> dict of equal-length columns (one row per object).
 
     Columns: frame, category (index into CATEGORIES), x, y, heading (rad, ego frame, mod pi), length,
     width, area (m^2), color (uint8 [n,3] RGB as drawn), rectangularity, circularity, touches_border,
     occluded (an agent or ego blob touching a light disc, so partly hidden or reconstructed),
-    light_state (LightState, 0 for non-lights); plus ``noise_blobs`` (blobs too small to report, a count)
+    light_state (LightState, 0 for non-lights), cut_sides and anchor_x/anchor_y (see ``_cut_anchors``); plus ``noise_blobs`` (blobs too small to report, a count)
     and ``num_frames``.
     """
     config = config or DetectConfig()
@@ -378,19 +395,17 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
     if n > 1:
         passes.append(("objects", (lab, n, np.flatnonzero(mask))))
 
-    agent_colors = None
-    if meta.get("agent_colors"):
-        agent_colors = np.array([*meta["agent_colors"].values(), pal["ego"]], np.float32).reshape(-1, 3)
     px_area = 1.0 / (geo.ppm_along * geo.ppm_across)
     disc = np.pi * (config.light_diameter_m / 2) ** 2
     out = {k: [] for k in ("frame", "category", "x", "y", "heading", "length", "width", "area", "color",
-                           "rectangularity", "circularity", "touches_border", "occluded", "light_state")}
+                           "rectangularity", "circularity", "touches_border", "occluded", "light_state",
+                           "cut_sides", "anchor_x", "anchor_y")}
     noise = 0
     for kind, st in passes:
         if kind != "light":
             lab, n, idx = st
             st = _blob_stats(lab, hp, geo, filled, idx)
-            if _split_by_color(lab, n, st, filled, agent_colors, config):
+            if _split_by_color(lab, n, st, filled, config):
                 st = _blob_stats(lab, hp, geo, filled, idx)
             size = int(lab.max()) + 1
             touched = np.zeros(size, bool)
@@ -447,8 +462,13 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
         out["circularity"].append(np.minimum(circ, 1.0))
         out["touches_border"].append(border)
         out["occluded"].append(st["occluded"])
+        cut, ax, ay = _cut_anchors(st, hp, geo)
+        lit = cat == LIGHT  # cut discs were re-centred above: their centre is whole
+        out["cut_sides"].append(np.where(lit, 0, cut))
+        out["anchor_x"].append(np.where(lit, st["x"], ax))
+        out["anchor_y"].append(np.where(lit, st["y"], ay))
         out["light_state"].append(np.where(cat == LIGHT, st["state"], 0) if kind == "light" else np.zeros(cat.size))
-    dtypes = dict(frame=np.int32, category=np.int8, color=np.uint8, touches_border=bool, occluded=bool,
+    dtypes = dict(frame=np.int32, category=np.int8, color=np.uint8, touches_border=bool, occluded=bool, cut_sides=np.int8,
                   light_state=np.int8)
     cols_out = {}
     for k, parts in out.items():

@@ -34,6 +34,29 @@ class ExtractResult:
         return out
 
 
+def cut_aware_dynamics(det: dict, ids: np.ndarray, dt: float, config: DynamicsConfig) -> dict:
+    """Relative dynamics where boxes cut by the border are differentiated at their anchor point.
+
+    The centre of a cut box's visible part slides as the box enters or leaves; its far edge
+    (``anchor_x/anchor_y`` of the detector) moves with the box. Each run of a track cut on the same
+    sides is one series of anchor positions; runs of at least 3 frames give the dynamics of their rows.
+    Shorter runs keep the estimate from the track's uncut rows (or, without 3 of them, from all rows).
+    """
+    reliable = det["cut_sides"] == 0  # cut light discs were re-centred by the detector: cut_sides 0
+    dyn = relative_dynamics(det["frame"], ids, det["x"], det["y"], dt, config, reliable=reliable)
+    cut = np.flatnonzero(~reliable)
+    if not cut.size:
+        return dyn
+    segment = ids[cut].astype(np.int64) * 16 + det["cut_sides"][cut]
+    seg_dyn = relative_dynamics(det["frame"][cut], segment, det["anchor_x"][cut], det["anchor_y"][cut], dt,
+                                config)
+    _, inverse, counts = np.unique(segment, return_inverse=True, return_counts=True)
+    long_enough = counts[inverse] >= 3
+    for k in dyn:
+        dyn[k][cut] = np.where(long_enough, seg_dyn[k], dyn[k][cut])
+    return dyn
+
+
 def extract_clip(clip: Clip, config: ExtractConfig | None = None) -> ExtractResult:
     """Detect, track and differentiate one clip; frames of the wrong shape raise InputError."""
     cfg = config or ExtractConfig()
@@ -43,9 +66,7 @@ def extract_clip(clip: Clip, config: ExtractConfig | None = None) -> ExtractResu
     ids = track(det, cfg.track)
     complete_occluded(det, ids)
     dt = 1.0 / float(meta.get("fps") or 10.0)
-    # centres of boxes cut by the border slide; cut light discs were re-centred by the detector
-    reliable = ~det["touches_border"] | (det["category"] == LIGHT)
-    dyn = relative_dynamics(det["frame"], ids, det["x"], det["y"], dt, cfg.dynamics, reliable=reliable)
+    dyn = cut_aware_dynamics(det, ids, dt, cfg.dynamics)
     ego = det["category"] == EGO
     for k in dyn:  # the ego is the origin: zero relative motion by definition
         dyn[k][ego] = 0.0
