@@ -55,23 +55,27 @@ def test_turning_flag_and_sampler_hits_target_on_mixed_set():
         turning += [w.turning for w in cut_windows(heading, valid, CFG)]
     turning = np.array(turning)
     assert 0.1 < turning.mean() < 0.3
-    keep = balance(turning, 0.4, seed=1)
-    assert turning[keep].mean() == pytest.approx(0.4, abs=0.01)
-    keep = balance(turning, 0.4, max_clips=50, seed=1)
+    copies = balance(turning, 0.4, "undersample", seed=1)
+    keep = np.flatnonzero(copies)
+    assert copies.max() == 1 and turning[keep].mean() == pytest.approx(0.4, abs=0.01)
+    keep = np.flatnonzero(balance(turning, 0.4, "undersample", max_clips=50, seed=1))
     assert len(keep) == 50 and turning[keep].mean() == pytest.approx(0.4, abs=0.01)
-    assert (balance(turning, 0.4, seed=1) == balance(turning, 0.4, seed=1)).all()
-    assert len(balance(turning, None)) == len(turning)
+    copies = balance(turning, 0.4, seed=1)  # oversample: every window kept, turning ones repeated
+    assert copies.min() == 1 and np.repeat(turning, copies).mean() == pytest.approx(0.4, abs=0.01)
+    assert (balance(turning, 0.4, seed=1) == copies).all()
+    assert (balance(turning, None) == 1).all() and (balance(turning, 0.4, "off") == 1).all()
 
 
 def test_build_crash_mid_shard_then_resume_matches_clean_build(tmp_path, monkeypatch):
     scenes = write_scenes(tmp_path / "scenes", [(3.0, 0), (3.0, 60), (2.5, 0), (1.5, 0), (3.0, 45)])
     clean = build_dataset([scenes], tmp_path / "clean", NATURAL, clips_per_shard=3, progress=False)
     assert clean["counts"]["clips"] == 8 and len(clean["shards"]) == 3
+    assert [s["clips"] for s in clean["shards"]] == [2, 3, 3]  # cut between scenes (2, 2+1, 1+2 clips)
     real_render, calls = SceneRenderer.render, {"n": 0}
 
     def flaky(self, *args, **kwargs):
         calls["n"] += 1
-        if calls["n"] == 5:  # second clip of the second shard
+        if calls["n"] == 5:  # last clip of the second shard
             raise RuntimeError("power cut")
         return real_render(self, *args, **kwargs)
 
@@ -80,7 +84,7 @@ def test_build_crash_mid_shard_then_resume_matches_clean_build(tmp_path, monkeyp
     with pytest.raises(RuntimeError, match="power cut"):
         build_dataset([scenes], out, NATURAL, clips_per_shard=3, progress=False)
     assert (out / "clips-000000.tar").exists() and not (out / "clips-000001.tar").exists()
-    assert len(list(iter_clips(out / "clips-000000.tar"))) == 3  # only complete shards under final names
+    assert len(list(iter_clips(out / "clips-000000.tar"))) == 2  # only complete shards under final names
     first = (out / "clips-000000.tar").stat().st_mtime_ns
     monkeypatch.setattr(SceneRenderer, "render", real_render)
     again = build_dataset([scenes], out, NATURAL, clips_per_shard=3, progress=False)

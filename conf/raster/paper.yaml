@@ -11,6 +11,8 @@ lane_width_m: 1.5
 light_diameter_m: 2.0
 turn_threshold_deg: 30
 turn_fraction: 0.4
+# reach it by repeating turning windows (shifted starts, else marked duplicates); every window is kept
+turn_balance: oversample
 palette:
   background: [255, 255, 255]
   lane: [200, 200, 200]

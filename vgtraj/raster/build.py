@@ -1,10 +1,14 @@
 """`vgtraj rasterize`: scenes -> WebDataset shards of clips, resumable and splittable across machines.
 
-Two passes. *Plan*: every input scene is read once, cut into windows and turn-balanced; the chosen
-windows, in a fixed order, are saved to ``plan.json`` (reused by a rerun with the same inputs and
-parameters), so shard ``i`` always holds the same clips. *Render*: shards of ``clips_per_shard`` clips are
-rendered by worker processes and written atomically (``write_shard``: tmp + rename); a rerun skips
-finished shards and redoes partial ones. ``part=(i, n)`` takes every n-th input file starting at i, so n
+Two passes. *Plan*: every input scene is read once, cut into windows and turn-balanced (by default
+turning windows are repeated, see ``vgtraj.raster.windows``); the chosen clips, in a fixed order, are
+saved to ``plan.json`` (reused by a rerun with the same inputs and parameters), so shard ``i`` always
+holds the same clips. Shards hold at most ``clips_per_shard`` clips and are cut between scenes where
+possible and never between a window and its repeats, so a split by shard (or by the ``split_group`` in
+every clip's meta) never puts a repeat on both sides. *Render*: shards are rendered by worker processes
+and written atomically (``write_shard``: tmp + rename); a rerun skips finished shards and redoes partial
+ones. In one process the scenes read while planning are kept (up to ``SCENE_CACHE_BYTES``) and not read
+again. ``part=(i, n)`` takes every n-th input file starting at i, so n
 independent jobs (SLURM array, Kubernetes) build one dataset into one folder; the job that finishes
 last also writes the combined ``manifest.json`` and ``DATA_CARD.md``.
 """
@@ -28,7 +32,8 @@ from vgtraj.raster.config import RasterConfig
 from vgtraj.shards.cards import clip_stats, merge_stats, write_card
 
 log = logging.getLogger(__name__)
-PLAN_VERSION = 1
+PLAN_VERSION = 2
+SCENE_CACHE_BYTES = 1 << 30  # scenes kept from planning for rendering in the same process
 
 
 def build_dataset(inputs, out, config: RasterConfig, *, workers: int = 1, max_clips: int | None = None,
@@ -52,10 +57,19 @@ def build_dataset(inputs, out, config: RasterConfig, *, workers: int = 1, max_cl
     share = None if max_clips is None else max_clips // count + (1 if index < max_clips % count else 0)
     params = {"config": config.to_dict(), "max_clips": share, "seed": seed, "clips_per_shard": clips_per_shard,
               "files": [[f, os.path.getsize(f)] for f in mine], "version": PLAN_VERSION}
-    plan = _load_or_make_plan(out / f"plan{tag}.json", params, mine, config, share, seed, workers, progress)
+    try:
+        plan = _load_or_make_plan(out / f"plan{tag}.json", params, mine, config, share, seed, workers, progress)
+        return _render_plan(plan, out, tag, config, mine, part, command, workers, progress, count)
+    finally:
+        _SCENES.clear()
+
+
+def _render_plan(plan: dict, out: Path, tag: str, config: RasterConfig, mine: list[str], part: tuple[int, int],
+                 command: str | None, workers: int, progress: bool, count: int) -> dict:
+    index = part[0]
     entries = plan["clips"]
     if not entries and count > 1:  # an empty slice (fewer files than parts): record it so the others combine
-        log.warning("part %d/%d has no clips (%d of %d input files)", index, count, len(mine), len(files))
+        log.warning("part %d/%d has no clips (%d input files)", index, count, len(mine))
         _write_json(out / f"manifest{tag}.json", _manifest(out, [], out / ".stats", plan, config, mine, part, command))
         _combine_parts(out, count, command)
         return json.loads((out / f"manifest{tag}.json").read_text())
@@ -64,12 +78,9 @@ def build_dataset(inputs, out, config: RasterConfig, *, workers: int = 1, max_cl
         raise VgtrajError(f"no clips to build: {c['scenarios']} scenes read ({c['skipped']} bad), {c['windows']} windows; "
                           f"lower --min-seconds or check the inputs" + (f" (first error: {c['errors'][0]})"
                                                                          if c["errors"] else ""))
-    target = config.turn_fraction
-    achieved = sum(e["turning"] for e in entries) / len(entries)
-    if target is not None and target >= 0 and abs(achieved - target) > 0.02:
-        log.warning("turning share %.3f, target %.3f (%d turning among %d candidate windows)", achieved, target,
-                    plan["counts"]["windows_turning"], plan["counts"]["windows"])
-    shards = [entries[i:i + clips_per_shard] for i in range(0, len(entries), clips_per_shard)]
+    _report_balance(plan["counts"], entries, config)
+    bounds = np.cumsum([0, *plan["shard_sizes"]])
+    shards = [entries[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
     names = [f"clips{tag}-{k:06d}.tar" for k in range(len(shards))]
     stats_dir = out / ".stats"
     stats_dir.mkdir(exist_ok=True)
@@ -102,52 +113,125 @@ def _load_or_make_plan(path: Path, params: dict, files: list[str], config: Raste
         if list(path.parent.glob(f"clips{tag}-*.tar")):  # shards of another plan must not be "resumed"
             raise VgtrajError(f"{path.parent} holds shards built from other inputs or parameters; "
                               "use a new --out folder (or delete its shards and plan*.json)")
-    from vgtraj.raster.windows import balance
-
-    per_file = _map(_plan_file, [(f, config.to_dict()) for f in files], workers, progress, "planning", len(files))
-    candidates, counts = [], {"scenarios": 0, "skipped": 0, "errors": []}
-    for fi, (scenes, file_counts) in enumerate(per_file):
-        counts["scenarios"] += file_counts["scenarios"]
-        counts["skipped"] += file_counts["skipped"]
-        counts["errors"] += file_counts["errors"][:20]
-        for record, sid, windows in scenes:
-            for w in windows:
-                candidates.append({"file": fi, "record": record, "scenario_id": sid, **w})
-    turning = np.array([c["turning"] for c in candidates], bool)
-    keep = balance(turning, config.turn_fraction, max_clips, seed)
-    chosen = [candidates[i] for i in keep]
-    for c in chosen:
-        c["seed"] = zlib.crc32(f"{seed}:{c['scenario_id']}:{c['start']}".encode()) & 0x7FFFFFFF
-    plan = {
-        "fingerprint": fingerprint,
-        "files": files,
-        "counts": {
-            **counts,
-            "windows": len(candidates),
-            "windows_turning": int(turning.sum()),
-            "natural_turning_fraction": round(float(turning.mean()), 4) if len(turning) else None,
-        },
-        "clips": chosen,
-    }
+    per_file = _map(_plan_file, [(f, config.to_dict(), workers <= 1 or len(files) <= 1) for f in files], workers,
+                    progress, "planning", len(files))
+    plan = _choose_clips(per_file, config, max_clips, seed, params["clips_per_shard"])
+    plan = {"fingerprint": fingerprint, "files": files, **plan}
     _write_json(path, plan)
     return plan
 
 
+def _choose_clips(per_file: list, config: RasterConfig, max_clips, seed: int, clips_per_shard: int) -> dict:
+    """Turn-balance the candidate windows of every scene and lay the chosen clips out in shards."""
+    from vgtraj.raster.windows import Window, balance, place_repeats
+
+    scenes, counts = [], {"scenarios": 0, "skipped": 0, "errors": []}
+    for fi, (file_scenes, file_counts) in enumerate(per_file):
+        counts["scenarios"] += file_counts["scenarios"]
+        counts["skipped"] += file_counts["skipped"]
+        counts["errors"] += file_counts["errors"][:20]
+        scenes += [(fi, *scene) for scene in file_scenes]
+    turning = np.array([w["turning"] for *_, windows, _ in scenes for w in windows], bool)
+    copies = balance(turning, config.turn_fraction, config.turn_balance, max_clips, seed)
+    groups: list[list[list[dict]]] = []  # per scene: [window + its repeats]
+    first = 0
+    for fi, record, sid, windows, shifted in scenes:
+        mine = copies[first:first + len(windows)].tolist()
+        first += len(windows)
+        repeats = place_repeats([Window(**w) for w in windows], mine, [Window(**w) for w in shifted])
+        scene_groups = []
+        for w, n, reps in zip(windows, mine, repeats):
+            if not n:
+                continue
+            clip_id = f"{sid}_{w['start']:05d}"
+            base = {"file": fi, "record": record, "scenario_id": sid, **w, "clip_id": clip_id, "repeat": 0,
+                    "repeat_of": None, "duplicate": False,
+                    "seed": zlib.crc32(f"{seed}:{sid}:{w['start']}".encode()) & 0x7FFFFFFF}
+            group = [base]
+            for k, (rw, duplicate) in enumerate(reps, 1):
+                rid = f"{clip_id}_r{k}" if duplicate else f"{sid}_{rw.start:05d}"
+                group.append({**base, **dataclasses.asdict(rw), "clip_id": rid, "repeat": k, "repeat_of": clip_id,
+                              "duplicate": duplicate,
+                              "seed": zlib.crc32(f"{seed}:{sid}:{w['start']}:{k}".encode()) & 0x7FFFFFFF})
+            scene_groups.append(group)
+        if scene_groups:
+            groups.append(scene_groups)
+    shards = _pack_shards(groups, clips_per_shard)
+    clips = [e for shard in shards for e in shard]
+    repeats = [e for e in clips if e["repeat"]]
+    counts.update({
+        "windows": len(turning),
+        "windows_turning": int(turning.sum()),
+        "windows_dropped": int((copies == 0).sum()),
+        "natural_turning_fraction": round(float(turning.mean()), 4) if len(turning) else None,
+        "repeats": len(repeats),
+        "repeats_duplicate": sum(e["duplicate"] for e in repeats),
+    })
+    return {"counts": counts, "clips": clips, "shard_sizes": [len(s) for s in shards]}
+
+
+def _pack_shards(scenes: list[list[list[dict]]], size: int) -> list[list[dict]]:
+    """Consecutive shards of at most ``size`` clips: a scene that fits starts a new shard rather than
+    straddling two; a larger scene is cut between windows; a window and its repeats are never cut (a
+    group larger than a shard becomes one shard of its own)."""
+    shards: list[list[dict]] = [[]]
+    for scene in scenes:
+        total = sum(len(g) for g in scene)
+        if shards[-1] and len(shards[-1]) + total > size and total <= size:
+            shards.append([])
+        for group in scene:
+            if shards[-1] and len(shards[-1]) + len(group) > size:
+                shards.append([])
+            shards[-1] += group
+    return [s for s in shards if s]
+
+
+def _report_balance(counts: dict, entries: list[dict], config: RasterConfig) -> None:
+    target = config.turn_fraction
+    achieved = sum(e["turning"] for e in entries) / len(entries)
+    natural = counts["windows_turning"], counts["windows"]
+    if counts.get("repeats"):
+        log.info("turning share %.3f (natural %.3f, %d of %d windows): %d repeats, %d of them duplicates",
+                 achieved, counts["natural_turning_fraction"], *natural, counts["repeats"], counts["repeats_duplicate"])
+        per_window = counts["repeats"] / max(1, len({e["repeat_of"] for e in entries if e["repeat"]}))
+        if per_window > 10:
+            log.warning("each repeated window appears %.0f times on average: few distinct turns for a %.2f share",
+                        per_window + 1, target)
+    if target is not None and target >= 0 and config.turn_balance != "off" and abs(achieved - target) > 0.02:
+        log.warning("turning share %.3f, target %.3f (%d turning among %d candidate windows, turn_balance %s)",
+                    achieved, target, *natural, config.turn_balance)
+
+
 def _plan_file(task) -> tuple[list, dict]:
-    """Windows of every scene in one input file: [(record, scenario id, [window dicts])], counts."""
+    """Windows of every scene in one input file: [(record, scenario id, [window dicts], [shifted window
+    dicts])], counts. ``keep`` (planning in the rendering process) caches the scenes for rendering."""
     from vgtraj.raster.resample import ego_track, resample
-    from vgtraj.raster.windows import cut_windows
+    from vgtraj.raster.windows import cut_windows, shifted_windows
     from vgtraj.sources import iter_scenarios
 
-    path, cfg_dict = task
+    path, cfg_dict, keep = task
     config = RasterConfig(**cfg_dict)
     counts: dict = {}
     scenes = []
     for record, scenario in enumerate(iter_scenarios([path], skip_bad=True, counts=counts)):
         _, _, heading, valid = ego_track(resample(scenario, config.fps))
-        windows = [dataclasses.asdict(w) for w in cut_windows(heading, valid, config)]
-        scenes.append((record, scenario.id, windows))
+        windows = cut_windows(heading, valid, config)
+        shifted = shifted_windows(heading, valid, config, windows) if config.turn_balance == "oversample" else []
+        scenes.append((record, scenario.id, [dataclasses.asdict(w) for w in windows],
+                       [dataclasses.asdict(w) for w in shifted]))
+        if keep and windows:
+            _keep_scene(path, record, scenario)
     return scenes, counts
+
+
+_SCENES: dict = {}  # (path, record) -> Scenario read while planning, popped when rendered
+
+
+def _keep_scene(path: str, record: int, scenario) -> None:
+    size = sum(v.nbytes for v in vars(scenario).values() if isinstance(v, np.ndarray))
+    size += sum(lane.nbytes for lane in scenario.lanes)
+    if size + sum(size for _, size in _SCENES.values()) <= SCENE_CACHE_BYTES:
+        _SCENES[(path, record)] = (scenario, size)
 
 
 # ---- render -----------------------------------------------------------------------------------------
@@ -191,6 +275,8 @@ def _scenario(path: str, record: int):
     """The ``record``-th scenario of ``path``; continues the last file's iterator when it can."""
     from vgtraj.sources import iter_scenarios
 
+    if (path, record) in _SCENES:
+        return _SCENES.pop((path, record))[0]
     state = _cursor.get("state")
     if state is None or state[0] != path or state[1] > record:
         state = [path, -1, None, iter(iter_scenarios([path], skip_bad=True))]
@@ -226,11 +312,13 @@ def _build_shard(task) -> int:
                 renderer, current = SceneRenderer(scenario, config), key
             try:
                 clip = renderer.render(e["start"], e["num_frames"], e["seed"], turning=e["turning"],
-                                       whole_scene=e["whole_scene"])
+                                       whole_scene=e["whole_scene"], clip_id=e["clip_id"])
             except (ValueError, IndexError, cv2.error) as exc:  # data the renderer cannot draw: name it
                 raise InputError(files[e["file"]], f"scenario {e['scenario_id']}, window at frame {e['start']}: "
                                  f"cannot render ({type(exc).__name__}: {exc})", record=e["record"]) from exc
-            clip.meta["heading_change_deg"] = e["heading_change_deg"]
+            clip.meta.update({"heading_change_deg": e["heading_change_deg"], "repeat": e["repeat"],
+                              "repeat_of": e["repeat_of"], "duplicate": e["duplicate"],
+                              "split_group": f"{clip.meta['source']}:{e['scenario_id']}"})
             stats.append(clip_stats(clip))
             yield clip
 
@@ -279,7 +367,7 @@ def _combine_parts(out: Path, count: int, command: str | None) -> None:
     shards = [s for m in manifests for s in m["shards"]]
     summary["bytes_per_clip"] = round(sum(s["bytes"] for s in shards) / max(1, summary["clips"]), 1)
     counts = {k: sum(m["counts"].get(k, 0) or 0 for m in manifests)
-              for k in ("scenarios", "skipped", "windows", "windows_turning")}
+              for k in ("scenarios", "skipped", "windows", "windows_turning", "windows_dropped")}
     counts["natural_turning_fraction"] = round(counts["windows_turning"] / max(1, counts["windows"]), 4)
     combined = {
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

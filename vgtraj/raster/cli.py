@@ -20,6 +20,9 @@ def register(commands, bench) -> None:
     p.add_argument("--max-clips", type=int, default=None, help="at most this many clips (over all parts)")
     p.add_argument("--turn-fraction", type=float, default=None,
                    help="target share of turning clips (default from the config: 0.4; negative: natural mix)")
+    p.add_argument("--turn-balance", choices=("oversample", "undersample", "off"), default=None,
+                   help="reach the share by repeating turning windows (oversample: every window kept), by dropping "
+                        "straight ones (undersample), or not at all (default from the config: oversample)")
     p.add_argument("--stride", type=float, default=None, help="seconds between window starts (default from config)")
     p.add_argument("--min-seconds", type=float, default=None, help="drop scenes shorter than this")
     p.add_argument("--part", default="0/1",
@@ -66,8 +69,8 @@ def cmd_rasterize(args) -> int:
     from vgtraj.raster.build import build_dataset
     from vgtraj.raster.config import load_raster_config
 
-    config = load_raster_config(args.config, turn_fraction=args.turn_fraction, stride_seconds=args.stride,
-                                min_seconds=args.min_seconds)
+    config = load_raster_config(args.config, turn_fraction=args.turn_fraction, turn_balance=args.turn_balance,
+                                stride_seconds=args.stride, min_seconds=args.min_seconds)
     command = "vgtraj " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["rasterize"] else None
     manifest = build_dataset(args.inputs, args.out, config, workers=args.workers, max_clips=args.max_clips,
                              part=_parse_part(args.part), clips_per_shard=args.clips_per_shard, seed=args.seed,
@@ -75,7 +78,9 @@ def cmd_rasterize(args) -> int:
     c = manifest["counts"]
     print(json.dumps({"clips": c["clips"], "frames": c["frames"], "shards": len(manifest["shards"]),
                       "turning_fraction": c["turning_fraction"], "natural_turning_fraction": c["natural_turning_fraction"],
-                      "skipped_scenes": c["skipped"], "bytes_per_clip": c["bytes_per_clip"], "out": args.out}))
+                      "turn_balance": manifest["config"]["turn_balance"], "repeats": c["repeats"],
+                      "repeats_duplicate": c["repeats_duplicate"], "windows": c["windows"],
+                      "windows_dropped": c["windows_dropped"], "skipped_scenes": c["skipped"], "bytes_per_clip": c["bytes_per_clip"], "out": args.out}))
     return 0
 
 

@@ -42,6 +42,8 @@ class RasterConfig:
     light_diameter_m: float = 2.0
     turn_threshold_deg: float = 30.0  # ego heading change over a window that makes it "turning"
     turn_fraction: float = 0.4  # target share of turning clips (None/negative: keep the natural mix)
+    turn_balance: str = "oversample"  # how to reach it: oversample | undersample | off (vgtraj.raster.windows)
+    repeat_shift_seconds: float = 1.0  # spacing of the shifted starts a repeated window may take
     map_supersample: int = 2  # map canvas resolution x output resolution: lane edges within 1/(2*this) px
     map_tile_m: float = 64.0  # ego travel covered by one static map canvas before a new one is drawn
     lane_types: list[str] | None = None  # draw only these Scenario.lane_types (None: every map feature)
@@ -59,6 +61,10 @@ class RasterConfig:
                     "light_diameter_m", "map_tile_m"):
             if not float(getattr(self, key)) > 0:
                 problems.append(f"{key} must be positive, got {getattr(self, key)!r}")
+        if self.turn_balance not in ("oversample", "undersample", "off"):
+            problems.append(f"turn_balance must be oversample, undersample or off, got {self.turn_balance!r}")
+        if not float(self.repeat_shift_seconds) > 0:
+            problems.append(f"repeat_shift_seconds must be positive, got {self.repeat_shift_seconds!r}")
         if int(self.map_supersample) < 1:
             problems.append("map_supersample must be >= 1")
         palette = {k: list(v) for k, v in DEFAULT_PALETTE.items()}

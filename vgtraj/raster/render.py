@@ -226,7 +226,8 @@ class SceneRenderer:
             "palette": {k: list(v) for k, v in cfg.palette.items()},
         }
         truth = self._truth(agents, lights) if with_truth else None
-        return Clip(key=_safe_key(meta["clip_id"]), frames=rgb, meta=meta, truth=truth)
+        indexed = (labels, lut) if labels.dtype == np.uint8 else None  # the writer's paletted PNG, as is
+        return Clip(key=_safe_key(meta["clip_id"]), frames=rgb, meta=meta, truth=truth, indexed=indexed)
 
     def _agents(self, frames: np.ndarray) -> dict:
         """Every (frame, agent) whose box touches the frame, with ego-frame and pixel geometry."""

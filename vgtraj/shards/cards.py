@@ -33,6 +33,7 @@ def clip_stats(clip) -> dict:
             lights[name] = int((truth["light_state"] == code).sum())
     return {"key": clip.key, "scenario_id": meta.get("scenario_id"), "source": meta.get("source"),
             "frames": t, "turning": bool(meta.get("turning")), "whole_scene": bool(meta.get("whole_scene")),
+            "repeat": bool(meta.get("repeat")), "duplicate": bool(meta.get("duplicate")),
             "agents_hist": hist.tolist(), "lights": lights}
 
 
@@ -55,6 +56,8 @@ def merge_stats(rows: list[dict]) -> dict:
         "clips_turning": int(sum(r["turning"] for r in rows)),
         "turning_fraction": round(sum(r["turning"] for r in rows) / len(rows), 4) if rows else None,
         "whole_scene_clips": int(sum(r["whole_scene"] for r in rows)),
+        "repeats": int(sum(r.get("repeat", False) for r in rows)),
+        "repeats_duplicate": int(sum(r.get("duplicate", False) for r in rows)),
         "frames_per_clip": sorted({r["frames"] for r in rows}),
         "agents_per_frame": {
             "mean": round(float((hist * counts).sum() / n_frames), 3),
@@ -87,6 +90,8 @@ def write_card(path: str | os.PathLike, manifest: dict) -> None:
         f"| scenes read / skipped (bad) / used | {c.get('scenarios')} / {c.get('skipped')} / {c.get('scenarios_used')} |",
         f"| candidate windows (turning) | {c.get('windows')} ({c.get('windows_turning')}) |",
         f"| turning fraction: natural / target / achieved | {natural} / {cfg.get('turn_fraction')} / {c['turning_fraction']} |",
+        f"| turn balance: mode / repeats (duplicates) / windows dropped | {cfg.get('turn_balance', 'undersample')} / "
+        f"{c.get('repeats', 0)} ({c.get('repeats_duplicate', 0)}) / {c.get('windows_dropped', 0)} |",
         f"| whole-scene clips (scene shorter than a clip) | {c['whole_scene_clips']} |",
         f"| agents per frame (non-ego): mean / median / max | {apf.get('mean')} / {apf.get('median')} / {apf.get('max')} |",
         f"| drawn light-frames red / yellow / green | {c['light_frames']['red']} / {c['light_frames']['yellow']} / {c['light_frames']['green']} |",
@@ -100,6 +105,11 @@ def write_card(path: str | os.PathLike, manifest: dict) -> None:
         f"{cfg['clip_seconds']} s clips every {cfg['stride_seconds']} s, lanes {cfg['lane_width_m']} m, "
         f"light discs {cfg['light_diameter_m']} m, turning = heading change > {cfg['turn_threshold_deg']} deg, "
         f"scenes shorter than {cfg['min_seconds']} s dropped.",
+        "",
+        "Repeats are turning (or, above the target, straight) windows shown again to reach the target share: "
+        "at a shifted start of the same scene where one is free, else the same window (meta `duplicate`, "
+        "own agent colours). Every clip's meta has `repeat`, `repeat_of` and `split_group` (source:scenario); "
+        "a window and its repeats are always in one shard, so split by shard or by `split_group`.",
         "",
         "Palette (RGB): " + ", ".join(f"{k} {v}" for k, v in cfg["palette"].items())
         + "; other agents: seeded colours from the band in `vgtraj/raster/colors.py`.",

@@ -20,7 +20,7 @@ sits at (col, row) = (W/2, H/2); col = W/2 - y * ppm_across, row = H/2 - x * ppm
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,6 +31,9 @@ class Clip:
     frames: np.ndarray  # uint8 [T,H,W,3] RGB
     meta: dict
     truth: dict[str, np.ndarray] | None = None
+    # the renderer's palette indices (labels [T*H, W] uint8, palette [K,3] uint8 with frames == palette[labels]):
+    # lets the writer store the paletted PNG without searching the frames for their colours; never stored
+    indexed: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     @property
     def num_frames(self) -> int:

@@ -2,27 +2,53 @@
 
 All frames of a clip are stacked into one tall image and stored as one PNG (one image per clip keeps the
 per-sample overhead low). BEV rasters have few colours, so a clip with at most 256 distinct colours is
-stored as a *paletted* PNG (8-bit indices + palette): measured on real scenes at 96x54x150 it is about
-half the size of an RGB PNG (e.g. 22 kB vs 43 kB at the same deflate level) and decodes faster. Clips
-with more colours (generated videos) fall back to RGB PNG. Both are plain PNGs under the same key, so
-any PNG decoder reads either.
+stored as a *paletted* PNG (8-bit indices + palette); clips with more colours (generated videos) fall
+back to RGB PNG. Both are plain PNGs under the same key, so any PNG decoder reads either.
+
+Why the paletted PNG is assembled here rather than by PIL: encoding was ~70 % of a dataset build's CPU
+time. The renderer already holds the palette indices (``Clip.indexed``), so no colour search is needed,
+and the index rows are deflated by ISA-L (``isal``), a standard zlib stream ~4x faster than zlib's
+fastest level. Measured on the shared real scenes (96x54x150, `vgtraj bench raster`'s clips, CPU time):
+
+=====================================  ===============  =========
+encoder (paletted, from indices)        frames / CPU-s   kB / clip
+=====================================  ===============  =========
+PIL, zlib level 6 (the old default)             ~24k       14.8
+PIL, zlib level 1                               ~45k       30.7
+OpenCV, level 1, no filter / Sub / Up       ~43k / 36k     37 / 37
+zlib level 1 / 3, no filter                 ~60k / 51k     37 / 27
+ISA-L level 1, no filter (chosen)              ~225k       38
+ISA-L level 1, Sub filter                      ~183k       33
+ISA-L level 3, no filter / Sub              ~92k / 79k     31 / 27
+=====================================  ===============  =========
+
+Deflate's 32 kB window spans ~6 frames of 96x54 indices, so unfiltered rows match the same rows of the
+previous frames; ``PNG_LEVEL`` trades speed for size (0-3: ISA-L levels, 4-9: zlib).
 """
 
 from __future__ import annotations
 
-import io
+import struct
+import zlib
 
 import cv2
 import numpy as np
+from isal import isal_zlib
 
 FRAMES_EXT = "frames.png"
-_LEVEL = 6
+PNG_LEVEL = 1
+_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def encode_frames(frames: np.ndarray) -> tuple[str, bytes]:
-    """uint8 RGB [T,H,W,3] -> (sample key extension, bytes)."""
-    if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
-        raise ValueError(f"frames must be uint8 [T,H,W,3], got {frames.dtype} {frames.shape}")
+def encode_frames(frames: np.ndarray | None, indexed: tuple[np.ndarray, np.ndarray] | None = None,
+                  level: int = PNG_LEVEL) -> tuple[str, bytes]:
+    """uint8 RGB [T,H,W,3] (or ``indexed`` = (labels [T*H, W] uint8, palette [K,3] uint8)) -> (extension, bytes)."""
+    if indexed is not None:
+        labels, palette = indexed
+        return FRAMES_EXT, paletted_png(labels, palette, level)
+    if frames is None or frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
+        raise ValueError(f"frames must be uint8 [T,H,W,3], got {getattr(frames, 'dtype', None)} "
+                         f"{getattr(frames, 'shape', None)}")
     t, h, w, _ = frames.shape
     flat = frames.reshape(t * h * w, 3)
     packed = (flat[:, 0].astype(np.uint32) << 16) | (flat[:, 1].astype(np.uint32) << 8) | flat[:, 2]
@@ -30,21 +56,40 @@ def encode_frames(frames: np.ndarray) -> tuple[str, bytes]:
     starts = np.flatnonzero(np.r_[True, packed[1:] != packed[:-1]])
     colours = np.unique(packed[starts])
     if len(colours) <= 256:
-        from PIL import Image
-
         runs = np.diff(np.r_[starts, len(packed)])
         index = np.repeat(np.searchsorted(colours, packed[starts]).astype(np.uint8), runs)
-        image = Image.fromarray(index.reshape(t * h, w), "P")
         rgb = np.stack([(colours >> 16) & 255, (colours >> 8) & 255, colours & 255], 1).astype(np.uint8)
-        image.putpalette(rgb.ravel().tolist())
-        buf = io.BytesIO()
-        image.save(buf, "PNG", compress_level=_LEVEL)
-        return FRAMES_EXT, buf.getvalue()
+        return FRAMES_EXT, paletted_png(index.reshape(t * h, w), rgb, level)
     tall = np.ascontiguousarray(frames.reshape(t * h, w, 3)[..., ::-1])  # RGB -> BGR for OpenCV
-    ok, buf = cv2.imencode(".png", tall, [cv2.IMWRITE_PNG_COMPRESSION, _LEVEL])
+    ok, buf = cv2.imencode(".png", tall, [cv2.IMWRITE_PNG_COMPRESSION, max(1, level)])
     if not ok:
         raise ValueError("PNG encoding failed")
     return FRAMES_EXT, buf.tobytes()
+
+
+def paletted_png(labels: np.ndarray, palette: np.ndarray, level: int = PNG_LEVEL) -> bytes:
+    """An 8-bit paletted PNG of ``labels`` [rows, cols] whose colours are ``palette[labels]``.
+
+    Every row gets filter type 0 (none); the palette is cut to the highest label used.
+    """
+    if labels.dtype != np.uint8 or labels.ndim != 2:
+        raise ValueError(f"labels must be uint8 [rows, cols], got {labels.dtype} {labels.shape}")
+    rows, cols = labels.shape
+    used = int(labels.max()) + 1 if labels.size else 1
+    palette = np.asarray(palette, np.uint8).reshape(-1, 3)
+    if len(palette) < used:
+        raise ValueError(f"label {used - 1} has no palette entry ({len(palette)} colours)")
+    scan = np.zeros((rows, cols + 1), np.uint8)
+    scan[:, 1:] = labels
+    raw = scan.tobytes()
+    data = isal_zlib.compress(raw, level) if level <= 3 else zlib.compress(raw, level)
+    header = struct.pack(">IIBBBBB", cols, rows, 8, 3, 0, 0, 0)  # bit depth 8, colour type 3 (palette)
+    return b"".join([_SIGNATURE, _chunk(b"IHDR", header), _chunk(b"PLTE", palette[:used].tobytes()),
+                     _chunk(b"IDAT", data), _chunk(b"IEND", b"")])
+
+
+def _chunk(kind: bytes, body: bytes) -> bytes:
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
 
 
 def decode_frames(ext: str, data: bytes, height: int, num_frames: int) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import zipfile
 from collections.abc import Iterable
 
 import numpy as np
@@ -15,17 +16,26 @@ from vgtraj.shards.codec import encode_frames
 
 
 def clip_to_sample(clip: Clip) -> dict:
-    ext, data = encode_frames(clip.frames)
+    ext, data = encode_frames(clip.frames, clip.indexed)
     meta = dict(clip.meta)
     meta.setdefault("num_frames", clip.num_frames)
     meta.setdefault("height", clip.height)
     meta.setdefault("width", clip.width)
     sample = {"__key__": clip.key, ext: data, "meta.json": json.dumps(meta, sort_keys=True).encode()}
     if clip.truth is not None:
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **clip.truth)
-        sample["truth.npz"] = buf.getvalue()
+        sample["truth.npz"] = npz_bytes(clip.truth)
     return sample
+
+
+def npz_bytes(arrays: dict[str, np.ndarray], level: int = 1) -> bytes:
+    """An ``.npz`` that ``np.load`` reads, deflated at ``level``: ``np.savez_compressed`` always uses
+    level 6, ~3x slower for truth tables that come out only ~10 % smaller."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=level) as zf:
+        for name, value in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+    return buf.getvalue()
 
 
 def write_shard(path: str | os.PathLike, clips: Iterable[Clip]) -> int:
