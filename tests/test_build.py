@@ -202,6 +202,26 @@ def test_bench_raster_reports_rates(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["frames"] == 30 + 20 and out["clips"] == 2 and (out["height"], out["width"]) == (96, 54)
     assert out["frames_per_s"] > 0 and out["clips_per_s"] == pytest.approx(out["frames_per_s"] / 25, rel=1e-2)
+    assert out["scenes_from"] == "given" and out["naive_frames"] == 50
+    # the whole build: both (whole-scene) windows plus one repeat of the straight one (0.5 turning > 0.4)
+    assert out["build_repeats"] == 1 and out["build_frames"] == 50 + 30 and out["build_clips"] == 3
+    for key in ("build_frames_per_s", "build_frames_per_cpu_s", "render_frames_per_cpu_s", "naive_frames_per_s"):
+        assert out[key] > 0, key
+    assert out["build_vs_naive"] == pytest.approx(out["build_frames_per_s"] / out["naive_frames_per_s"], abs=0.06)
+    assert 0 < out["frame_bytes_per_clip"] < out["bytes_per_clip"]
+
+
+def test_naive_renderer_draws_the_same_scene(tmp_path):
+    from vgtraj.raster.bench import naive_render
+
+    sc = make_scene(seconds=2.0, others=[(6.0, 0.0, 0.0, 4.0, 2.0)], lights=[(4.0, -3.0, 1)])
+    fast = SceneRenderer(sc, CFG).render(0, 10).frames
+    naive = naive_render(sc, CFG, 0, 10)
+    assert naive.shape == fast.shape
+    # same picture up to edge pixels: the ego, the lane, the light and the other box at the same places
+    for colour in ([0, 0, 0], [200, 200, 200], [255, 0, 0]):
+        a, b = (fast == colour).all(-1), (naive == colour).all(-1)
+        assert a.any() and b.any() and (a & b).sum() > 0.6 * min(a.sum(), b.sum()), colour
 
 
 def test_changed_parameters_refuse_to_resume_into_old_shards(tmp_path):

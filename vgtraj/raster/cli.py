@@ -45,8 +45,10 @@ def register(commands, bench) -> None:
     p.add_argument("--scale", type=int, default=4, help="upscale factor (default 4)")
     p.set_defaults(func=cmd_preview)
 
-    p = bench.add_parser("raster", help="render scenes in one process: frames/s (JSON)")
-    p.add_argument("--scenes", nargs="*", default=None, help="scene files/folders (default: cached SUMO scenes)")
+    p = bench.add_parser("raster", help="whole build, rendering alone and a naive renderer in one process: "
+                                        "frames/s (JSON)")
+    p.add_argument("--scenes", nargs="*", default=None,
+                   help="scene files/folders (default: $VGTRAJ_REAL_DATA, else cached SUMO scenes)")
     p.add_argument("--config", default="paper", help="raster preset or YAML (default: paper)")
     p.add_argument("--runs", type=int, default=5, help="runs; the median is reported (default 5)")
     p.add_argument("--json", action="store_true", help="JSON output (always on; accepted for symmetry)")

@@ -116,9 +116,9 @@ def balance(turning: np.ndarray, target: float | None, mode: str = "oversample",
         k_t, k_s = n_t, n_s  # clips of each kind, repeats included
         if 0 < target < 1 and n_t and n_s:
             if n_t < target * n:
-                k_t = max(n_t, int(round(target * n_s / (1 - target))))
+                k_t = max(n_t, _closest(target, n_s))
             else:
-                k_s = max(n_s, int(round((1 - target) * n_t / target)))
+                k_s = max(n_s, _closest(1 - target, n_t))
         if max_clips is not None and k_t + k_s > max_clips:  # shrink both kinds, keeping the share
             k_t = int(round(max_clips * k_t / (k_t + k_s)))
             k_s = max_clips - k_t
@@ -143,6 +143,12 @@ def balance(turning: np.ndarray, target: float | None, mode: str = "oversample",
     for idx, k in ((turn_idx, k_t), (straight_idx, k_s)):
         copies[idx] = _spread(len(idx), k, rng)
     return copies
+
+
+def _closest(share: float, others: int) -> int:
+    """The count k whose share k / (k + others) is nearest ``share`` (0 < share < 1)."""
+    exact = share * others / (1 - share)
+    return min((int(np.floor(exact)), int(np.ceil(exact))), key=lambda k: (abs(k / (k + others) - share), k))
 
 
 def _spread(n: int, k: int, rng: np.random.Generator) -> np.ndarray:

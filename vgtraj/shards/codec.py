@@ -37,6 +37,7 @@ from isal import isal_zlib
 
 FRAMES_EXT = "frames.png"
 PNG_LEVEL = 1
+INDEX_OFFSET = 16
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
@@ -70,7 +71,10 @@ def encode_frames(frames: np.ndarray | None, indexed: tuple[np.ndarray, np.ndarr
 def paletted_png(labels: np.ndarray, palette: np.ndarray, level: int = PNG_LEVEL) -> bytes:
     """An 8-bit paletted PNG of ``labels`` [rows, cols] whose colours are ``palette[labels]``.
 
-    Every row gets filter type 0 (none); the palette is cut to the highest label used.
+    Every row gets filter type 0 (none); the palette is cut to the highest label used. Indices are
+    stored ``INDEX_OFFSET`` higher (unused black entries fill the palette's start): ISA-L's level-1
+    deflate packs long runs of 0x00 or 0x01 bytes ~2.4x worse than runs of other bytes (measured: 60 kB
+    vs 25 kB for one real 150-frame clip whose background is label 0).
     """
     if labels.dtype != np.uint8 or labels.ndim != 2:
         raise ValueError(f"labels must be uint8 [rows, cols], got {labels.dtype} {labels.shape}")
@@ -79,12 +83,14 @@ def paletted_png(labels: np.ndarray, palette: np.ndarray, level: int = PNG_LEVEL
     palette = np.asarray(palette, np.uint8).reshape(-1, 3)
     if len(palette) < used:
         raise ValueError(f"label {used - 1} has no palette entry ({len(palette)} colours)")
+    offset = min(INDEX_OFFSET, 256 - used)
     scan = np.zeros((rows, cols + 1), np.uint8)
-    scan[:, 1:] = labels
+    np.add(labels, offset, out=scan[:, 1:], dtype=np.uint8)
+    palette = np.concatenate([np.zeros((offset, 3), np.uint8), palette[:used]])
     raw = scan.tobytes()
     data = isal_zlib.compress(raw, level) if level <= 3 else zlib.compress(raw, level)
     header = struct.pack(">IIBBBBB", cols, rows, 8, 3, 0, 0, 0)  # bit depth 8, colour type 3 (palette)
-    return b"".join([_SIGNATURE, _chunk(b"IHDR", header), _chunk(b"PLTE", palette[:used].tobytes()),
+    return b"".join([_SIGNATURE, _chunk(b"IHDR", header), _chunk(b"PLTE", palette.tobytes()),
                      _chunk(b"IDAT", data), _chunk(b"IEND", b"")])
 
 
