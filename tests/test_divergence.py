@@ -71,12 +71,45 @@ def test_empty_features_are_null_with_a_reason_and_json_clean(config):
     result = compare(stats(clips_from(rng, 6, 5.0)), stats(clips_from(rng, 4, 5.0), prefix="g"), config)
     lights = result["features"]["ego_speed_red"]
     assert lights["jsd"] is None and lights["w1"] is None and lights["jsd_floor"] is None
-    assert "no real samples" in lights["reason"]
+    assert "either side" in lights["reason"]
     assert result["mean_jsd"] == pytest.approx(result["features"]["rel_speed"]["jsd"])
+    assert result["features_scored"] == 1
     text = json.dumps(result)
     assert "NaN" not in text and "Infinity" not in text
     table = summary_table(result, config)
     assert all(f"| {name} |" in table for name in FEATURES)
+
+
+def test_a_feature_the_generator_never_draws_scores_the_worst(config):
+    rng = np.random.default_rng(5)
+    real = stats(clips_from(rng, 10, 5.0), feature="ego_speed_red")
+    real.samples["rel_speed"], real.sample_clips["rel_speed"] = np.full(10, 3.0), real.clips.copy()
+    gen = stats({i: [3.0] for i in range(10)}, prefix="g")  # rel_speed matches, lights never drawn
+    result = compare(real, gen, config)
+    red = result["features"]["ego_speed_red"]
+    assert red["jsd"] == 1.0 and red["above_floor"] is True and "no generated samples" in red["reason"]
+    assert result["features"]["rel_speed"]["jsd"] == pytest.approx(0.0)
+    assert result["mean_jsd"] == pytest.approx(0.5) and result["features_above_floor"] == 1
+    drawn = stats({i: v for i, v in clips_from(rng, 10, 5.0).items()}, feature="ego_speed_red", prefix="g")
+    drawn.samples["rel_speed"], drawn.sample_clips["rel_speed"] = np.full(10, 3.0), drawn.clips.copy()
+    assert compare(real, drawn, config)["mean_jsd"] < result["mean_jsd"]  # drawing lights improves the score
+
+
+def test_floor_is_taken_at_the_generated_sample_size(config):
+    rng = np.random.default_rng(6)
+    real = stats(clips_from(rng, 60, 6.0, per_clip=20))
+    small = compare(real, stats(clips_from(rng, 4, 6.0, per_clip=20), prefix="g"), config)["features"]["rel_speed"]
+    large = compare(real, stats(clips_from(rng, 30, 6.0, per_clip=20), prefix="g"), config)["features"]["rel_speed"]
+    assert small["floor_clips"] == [4, 56] and large["floor_clips"] == [30, 30]
+    assert small["jsd_floor"] > 2 * large["jsd_floor"]  # fewer clips, noisier histograms, higher floor
+    assert small["above_floor"] is False and large["above_floor"] is False
+
+
+def test_config_hash_changes_with_the_bins(config):
+    from vgtraj.metrics.divergence import config_hash
+
+    other = dict(config, features=dict(config["features"], sizes={"lo": 0, "hi": 40, "bins": 60}))
+    assert config_hash(config) == config_hash(dict(config)) != config_hash(other)
 
 
 def test_split_w1_matches_scipy():
@@ -88,8 +121,8 @@ def test_split_w1_matches_scipy():
 
 
 def test_bins_are_fixed_and_clip_out_of_range_values(config):
-    spec = config["features"]["rel_speed"]
-    counts = histogram(np.array([-5.0, 0.1, 24.9, 99.0]), spec)
+    spec = config["features"]["sizes"]  # 0..30 m²
+    counts = histogram(np.array([-5.0, 0.1, 29.9, 99.0]), spec)
     assert len(counts) == spec["bins"] and counts.sum() == 4
     assert counts[0] == 2 and counts[-1] == 2
     assert jsd(np.array([1.0, 0.0]), np.array([0.0, 1.0]), base=np.e) == pytest.approx(np.log(2))

@@ -79,6 +79,15 @@ def test_eval_writes_metrics_plots_report_and_an_offline_wandb_run(shards, tmp_p
         assert (out / f"{name}.png").stat().st_size > 0 and (out / f"{name}.svg").stat().st_size > 0
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == 3 and html.count("data:image/gif;base64,") == 2
+    assert metrics["config_hash"] and metrics["feature_version"] >= 2
+    ladder = metrics["ladder"]
+    assert ladder["held_out_clips"] == 6 and ladder["reference_clips"] == 6
+    rungs = ladder["rungs"]
+    assert set(rungs) == {"real (held out)", "frozen", "shuffled", "generated"}
+    # frozen clips have no motion, shuffled ones no smooth motion: their relative speeds are far off real
+    for rung in ("frozen", "shuffled"):
+        assert rungs[rung]["features"]["rel_speed"] > rungs["real (held out)"]["features"]["rel_speed"] + 0.1, rung
+    assert "Realism ladder" in (out / "summary.md").read_text() and "id='ladder'" in html
     assert metrics["wandb"]["mode"] == "offline"
     media = next((out / "wandb").glob("offline-run-*")) / "files" / "media"
     assert len(list((media / "images" / "eval" / "figures").glob("*.png"))) == 3
@@ -198,6 +207,57 @@ def test_extracted_tables_folder_gives_the_same_statistics_as_the_shards(shards,
         assert np.allclose(
             np.sort(from_shards.samples[name]), np.sort(from_tables.samples[name]), atol=1e-5
         ), name
+
+
+def test_blank_clips_count_from_shards_and_from_tables_alike(shards, tmp_path):
+    """4 clips with traffic + 8 white ones: 12 clips and all their frames on both paths."""
+    from vgtraj.extract import extract_clip, write_tables
+
+    good = traffic(4, 3, "g")
+    white = [Clip(f"w{i}", np.full((30, 96, 54, 3), 255, np.uint8), dict(good[0].meta, clip_id=f"w{i}"))
+             for i in range(8)]
+    write_shard(tmp_path / "mixed.tar", good + white)
+    for clip in good + white:
+        write_tables(extract_clip(clip), tmp_path / "tables")
+    params = StatsParams()
+    from_shards = load_side(tmp_path / "mixed.tar", "generated", params, progress=False)
+    from_tables = load_side(tmp_path / "tables", "generated", params, progress=False)
+    assert len(from_shards.stats.clips) == len(from_tables.stats.clips) == 12
+    assert from_shards.stats.num_frames == from_tables.stats.num_frames == 360
+    assert np.array_equal(np.sort(from_shards.stats.samples["density"]), np.sort(from_tables.stats.samples["density"]))
+    real = load_side(shards / "real.tar", "real", params, progress=False)
+    a, _ = score(real, from_shards, load_config())
+    b, _ = score(real, from_tables, load_config())
+    assert a["features"]["density"]["jsd"] == pytest.approx(b["features"]["density"]["jsd"])
+
+
+def test_tables_without_frame_counts_are_refused(tmp_path):
+    import pyarrow.parquet as pq
+
+    from vgtraj.extract import extract_clip, write_tables
+    from vgtraj.extract.tables import read_frame_counts
+
+    tracks, _ = write_tables(extract_clip(traffic(1, 4, "t")[0]), tmp_path)
+    pq.write_table(pq.read_table(tracks).replace_schema_metadata({}), tracks)
+    with pytest.raises(Exception, match="re-run `vgtraj extract`"):
+        read_frame_counts(tmp_path)
+
+
+def test_compare_to_refuses_another_evaluation_config(shards, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "disabled")
+    rc, first = run_eval(capsys, "--real", shards / "real.tar", "--generated", shards / "gen.tar", "--out", tmp_path / "a")
+    rc, second = run_eval(capsys, "--real", shards / "real.tar", "--generated", shards / "noise.tar", "--out",
+                          tmp_path / "b", "--compare-to", tmp_path / "a" / "metrics.json")
+    assert rc == 0 and second["compared_to"]["config_matches"] is True
+    assert second["compared_to"]["mean_jsd_delta"] == pytest.approx(second["mean_jsd"] - first["mean_jsd"])
+    other = tmp_path / "other.yaml"
+    other.write_text((load_config.__globals__["DEFAULT_CONFIG"]).read_text().replace("bins: 60", "bins: 30"))
+    args = ["eval", "--real", str(shards / "real.tar"), "--generated", str(shards / "gen.tar"), "--out",
+            str(tmp_path / "c"), "--config", str(other), "--compare-to", str(tmp_path / "a" / "metrics.json")]
+    assert main(args) == 2
+    assert "not comparable" in capsys.readouterr().err
+    assert main([*args, "--allow-config-mismatch", "--no-progress"]) == 0
+    assert "not comparable" in capsys.readouterr().out
 
 
 def test_repeated_clip_keys_are_counted_as_separate_clips(shards):

@@ -17,13 +17,13 @@ TRACK_COLS = (
     "width",
     "area",
     "touches_border",
-    "rel_speed",
-    "rel_accel",
+    "rel_vx",
+    "rel_ax",
 )
 
 
 def tracks(*rows):
-    """Rows of (clip, frame, track_id, category, x, y, heading, length, width, area, border, speed, accel)."""
+    """Rows of (clip, frame, track_id, category, x, y, heading, length, width, area, border, rel_vx, rel_ax)."""
     cols = list(zip(*rows))
     return {name: np.array(values) for name, values in zip(TRACK_COLS, cols)}
 
@@ -74,21 +74,36 @@ def test_frame_features_have_the_known_values():
         row("c", 0, 1, "agent", x=6.0, speed=3.0, accel=0.5),
         row("c", 0, 2, "agent", x=10.0, speed=1.0, accel=-1.0),
         row("c", 0, 3, "unknown", x=-5.0, length=np.nan, width=np.nan, area=0.3),
-        # frame 1: ego + one agent 3 m to the left, boxes 2 m wide -> gap 1 m; no min-centre sample (2 users)
+        # frame 1: ego + one agent 3 m to the left (oncoming: negative), boxes 2 m wide -> gap 1 m, centres 3 m
         row("c", 1, 0, "ego", length=4.6, width=2.0),
-        row("c", 1, 1, "agent", y=3.0, speed=2.0, accel=0.0),
+        row("c", 1, 1, "agent", y=3.0, speed=-2.0, accel=0.0),
     )
     s = compute_stats(t, None, num_frames={"c": 3})
     assert s.samples["density"].tolist() == [3, 2, 0]  # frame 2 has nothing (ego lost)
     assert s.samples["unknown_per_frame"].tolist() == [1, 0, 0]
-    assert s.samples["min_center_distance"] == pytest.approx([4.0])
+    # both distances: one sample per frame with at least two road users (the same frames)
+    assert s.samples["min_center_distance"] == pytest.approx([4.0, 3.0])
     assert s.samples["min_edge_distance"] == pytest.approx([0.0, 1.0])
-    assert sorted(s.samples["rel_speed"]) == [1.0, 2.0, 3.0]
+    assert sorted(s.samples["rel_speed"]) == [-2.0, 1.0, 3.0]  # signed, along the ego heading
     assert sorted(s.samples["rel_accel"]) == [-1.0, 0.0, 0.5]
     assert s.safety["collision_frames"] == 1 and s.safety["collision_rate"] == pytest.approx(1 / 3)
-    assert set(FEATURES) == set(s.samples) and all(
-        len(s.sample_clips[f]) == len(s.samples[f]) for f in FEATURES
-    )
+    assert set(FEATURES) <= set(s.samples) and all(len(s.sample_clips[f]) == len(s.samples[f]) for f in s.samples)
+
+
+def test_density_counts_identified_objects_and_sizes_include_lights():
+    t = tracks(row("c", 0, 0, "ego"), row("c", 0, 1, "agent", x=6.0), row("c", 0, 2, "light", x=3.0, y=4.0,
+                                                                             area=3.1))
+    s = compute_stats(t, None, num_frames={"c": 2})
+    assert s.samples["density"].tolist() == [3, 0]  # ego, agent and light; the empty frame counts as 0
+    assert sorted(s.samples["sizes"]) == pytest.approx([3.1, 8.0])
+    assert s.samples["min_center_distance"].tolist() == [6.0]  # lights are not road users
+
+
+def test_a_row_beyond_the_stated_clip_length_is_an_error():
+    from vgtraj.errors import InputError
+
+    with pytest.raises(InputError, match="frame 5"):
+        compute_stats(tracks(row("c", 5, 0, "ego")), None, num_frames={"c": 3})
 
 
 def test_sizes_count_agents_and_lights_inside_the_frame_only():
@@ -108,6 +123,7 @@ def test_integer_categories_are_read_like_names():
     coded = dict(named, category=np.array([0, 1, 1]))
     a, b = compute_stats(named), compute_stats(coded)
     assert a.samples["min_center_distance"].tolist() == b.samples["min_center_distance"].tolist() == [5.0]
+
 
 
 def test_box_gap_matches_a_dense_boundary_sampling():

@@ -28,6 +28,10 @@ rel_accel       float32  d|rel_v|/dt (m/s^2, signed)
 3 green), ``ego_speed`` float32 (m/s, estimated from the motion of every light in that frame; NaN when
 no light in the frame has a velocity yet) and ``ego_yaw_rate`` float32 (rad/s, same estimate).
 
+Both files carry the clip's key and frame count in their Parquet key-value metadata (``vgtraj.clip``,
+``vgtraj.num_frames``), so a clip with no detection at all (a blank generated clip) still counts with
+every one of its frames (``read_frame_counts``).
+
 Each file is written to ``<name>.tmp`` and renamed, so a reader never sees half a table.
 """
 
@@ -63,8 +67,14 @@ def safe_name(key: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", key).strip("._") or "clip"
 
 
-def to_table(columns: dict, schema: dict) -> pa.Table:
-    return pa.table({k: pa.array(np.asarray(columns[k]), type=t) for k, t in schema.items()})
+META_CLIP, META_FRAMES = b"vgtraj.clip", b"vgtraj.num_frames"
+
+
+def to_table(columns: dict, schema: dict, clip: str | None = None, num_frames: int | None = None) -> pa.Table:
+    table = pa.table({k: pa.array(np.asarray(columns[k]), type=t) for k, t in schema.items()})
+    if clip is not None:
+        table = table.replace_schema_metadata({META_CLIP: str(clip).encode(), META_FRAMES: str(int(num_frames)).encode()})
+    return table
 
 
 def _write(table: pa.Table, path: Path) -> None:
@@ -78,8 +88,8 @@ def write_tables(result, out_dir) -> tuple[Path, Path]:
     out.mkdir(parents=True, exist_ok=True)
     name = safe_name(result.key)
     paths = out / f"{name}.tracks.parquet", out / f"{name}.lights.parquet"
-    _write(to_table(result.tracks, TRACK_COLUMNS), paths[0])
-    _write(to_table(result.lights, LIGHT_COLUMNS), paths[1])
+    _write(to_table(result.tracks, TRACK_COLUMNS, result.key, result.num_frames), paths[0])
+    _write(to_table(result.lights, LIGHT_COLUMNS, result.key, result.num_frames), paths[1])
     return paths
 
 
@@ -102,3 +112,21 @@ def read_tables(folder) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     if not folder.is_dir():
         raise InputError(folder, "no such extraction folder (run `vgtraj extract SHARDS --out DIR` first)")
     return _read_all(folder, ".tracks.parquet", TRACK_COLUMNS), _read_all(folder, ".lights.parquet", LIGHT_COLUMNS)
+
+
+def read_frame_counts(folder) -> dict[str, int]:
+    """{clip key: frames} from every tracks table's metadata; a table without it is an InputError."""
+    counts = {}
+    for f in sorted(Path(folder).glob("*.tracks.parquet")):
+        try:
+            meta = pq.read_schema(f).metadata or {}
+        except (pa.ArrowException, OSError) as exc:
+            raise InputError(f, f"not a readable extraction table: {exc}") from None
+        if META_CLIP not in meta or META_FRAMES not in meta:
+            raise InputError(f, "no clip frame count in the table (written before vgtraj stored it); "
+                                "re-run `vgtraj extract` so empty clips and frames count")
+        try:
+            counts[meta[META_CLIP].decode()] = int(meta[META_FRAMES])
+        except ValueError:
+            raise InputError(f, f"bad frame count {meta[META_FRAMES]!r} in the table metadata") from None
+    return counts

@@ -39,6 +39,11 @@ def register(commands, bench) -> None:
         "--config", default=None, help="evaluation config with fixed bins (default conf/eval/default.yaml)"
     )
     p.add_argument("--json", action="store_true", help="print the metrics object as the last line")
+    p.add_argument("--compare-to", default=None, metavar="METRICS_JSON",
+                   help="another run's metrics.json: report the differences (refused when its evaluation "
+                        "config hash or feature version differs)")
+    p.add_argument("--allow-config-mismatch", action="store_true",
+                   help="with --compare-to: compare even when the evaluation configs differ")
     p.add_argument(
         "--wandb",
         choices=("offline", "online", "disabled"),
@@ -95,6 +100,8 @@ def _eval(args) -> int:
         wandb_mode=args.wandb,
         progress=not args.no_progress and sys.stderr.isatty(),
         wandb_group=args.group,
+        compare_to=args.compare_to,
+        allow_mismatch=args.allow_config_mismatch,
     )
     print_summary(result, args.config)
     print(f"report: {args.out}/report.html")

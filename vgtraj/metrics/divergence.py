@@ -3,13 +3,19 @@
 - JSD uses log base ``jsd_base`` (default 2, so 0 ≤ JSD ≤ 1) on the fixed bins of ``conf/eval/*.yaml``;
   values outside a feature's range go into its first/last bin.
 - W1 is on the raw samples, in the feature's unit (``scipy.stats.wasserstein_distance``).
-- The floor is the same divergence between two disjoint random halves of the *real* clips, repeated
-  ``bootstrap`` times: its median is ``jsd_floor`` and its quantiles ``jsd_floor_interval``. Halves hold
-  half the data, so the floor slightly overstates the noise of a full-size comparison; it is a floor to
-  beat, not an exact null. ``jsd_interval`` resamples the clips of both sets with replacement.
+- Absent means worst: a feature with samples on one side and none on the other gets the largest JSD
+  (1 in base 2) and counts as above its floor, in ``mean_jsd`` and ``features_above_floor`` alike, so a
+  generator cannot improve its score by not drawing something. Only a feature with no samples on
+  either side is left out (``reason`` says so).
+- The floor is the same divergence between real clips and other real clips *at the generated sample
+  size*: ``floor_splits`` times, a random set of as many real clips as there are generated ones
+  (at most half the real clips) against the remaining real clips. ``jsd_floor`` is its median,
+  ``jsd_floor_interval`` its quantiles; ``floor_clips`` the two sizes. ``above_floor``: the JSD exceeds
+  the floor's upper quantile (a one-sided test at that level against "as good as more real data").
+- ``jsd_interval`` is a bootstrap: the clips of both sets resampled with replacement, ``bootstrap`` times.
 - ``likelihood`` follows the WOSAC recipe on the same bins: exp(mean log p) of the real values under the
   generated histogram (pseudocount 0.1); 1 is perfect, higher is better (unlike the divergences).
-- A feature without samples on one side gives ``null`` and a ``reason``, never NaN.
+- ``config_hash`` (of the evaluation config) and ``feature_version`` make runs comparable or not.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from scipy.spatial.distance import jensenshannon
 from scipy.stats import ks_2samp, wasserstein_distance
 
 from vgtraj.errors import InputError
-from vgtraj.metrics.scene_stats import FEATURES, SceneStats
+from vgtraj.metrics.scene_stats import EXTRA_FEATURES, FEATURE_VERSION, FEATURES, SceneStats
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "conf" / "eval" / "default.yaml"
 
@@ -35,13 +41,27 @@ def load_config(path: str | Path | None = None) -> dict:
     except (OSError, yaml.YAMLError) as exc:
         raise InputError(path, f"cannot read the evaluation config: {exc}") from None
     features = (config or {}).get("features") or {}
-    missing = [f for f in FEATURES if f not in features]
+    missing = [f for f in (*FEATURES, *EXTRA_FEATURES) if f not in features]
     if missing:
         raise InputError(path, f"no bins for feature(s) {', '.join(missing)} under 'features:'")
     for name, spec in features.items():
         if not (float(spec["hi"]) > float(spec["lo"]) and int(spec["bins"]) > 0):
             raise InputError(path, f"feature {name}: need hi > lo and bins > 0, got {spec}")
     return config
+
+
+def config_hash(config: dict) -> str:
+    """A short hash of the evaluation config (bins, floors, stats parameters) and the feature version."""
+    import hashlib
+    import json
+
+    text = json.dumps({"config": config, "feature_version": FEATURE_VERSION}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def max_jsd(base: float) -> float:
+    """The largest JSD in log base ``base`` (disjoint distributions): log_base(2)."""
+    return float(np.log(2) / np.log(base))
 
 
 def bin_edges(spec: dict) -> np.ndarray:
@@ -72,9 +92,9 @@ def jsd(p: np.ndarray, q: np.ndarray, base: float = 2.0) -> float:
 def _clip_histograms(stats: SceneStats, name: str, spec: dict) -> tuple[np.ndarray, np.ndarray]:
     """[clips, bins] counts per clip, and the clip index of every sample."""
     code = {k: i for i, k in enumerate(stats.clips)}
-    sample_clip = np.array([code[c] for c in stats.sample_clips[name]], np.int64)
+    sample_clip = np.array([code[c] for c in stats.sample_clips.get(name, ())], np.int64)
     hist = np.zeros((len(stats.clips), int(spec["bins"])))
-    np.add.at(hist, (sample_clip, bin_index(stats.samples[name], spec)), 1.0)
+    np.add.at(hist, (sample_clip, bin_index(stats.samples.get(name, np.zeros(0)), spec)), 1.0)
     return hist, sample_clip
 
 
@@ -103,8 +123,9 @@ def compare_feature(
     spec = config["features"][name]
     base = float(config.get("jsd_base", 2))
     reps = int(config.get("bootstrap", 200))
+    splits = int(config.get("floor_splits", 200))
     q = [float(v) for v in config.get("interval", [0.05, 0.95])]
-    r, g = real.samples[name], gen.samples[name]
+    r, g = real.samples.get(name, np.zeros(0)), gen.samples.get(name, np.zeros(0))
     out = {
         "n_real": int(len(r)),
         "n_generated": int(len(g)),
@@ -117,33 +138,18 @@ def compare_feature(
         "jsd_floor_interval": None,
         "w1_floor": None,
         "w1_floor_interval": None,
+        "floor_clips": None,
         "above_floor": None,
         "reason": None,
     }
-    hr, rclip = _clip_histograms(real, name, spec)
-    has_real = np.nonzero(hr.sum(1) > 0)[0]
-    if len(has_real) >= 2 and reps > 0:
-        # random disjoint halves of the real clips that have samples
-        half = np.zeros((reps, len(real.clips)), bool)
-        for b in range(reps):
-            half[b, rng.permutation(has_real)[: len(has_real) // 2]] = True
-        a, rest = half[:, has_real] @ hr[has_real], (~half[:, has_real]) @ hr[has_real]
-        floors = [jsd(x, y, base) for x, y in zip(a, rest)]
-        order = np.argsort(r, kind="stable")
-        w1s = np.concatenate(
-            [_w1_split(r[order], half[k : k + 16, rclip[order]]) for k in range(0, reps, 16)]
-        )
-        out.update(
-            jsd_floor=float(np.median(floors)),
-            jsd_floor_interval=_quantiles(floors, q),
-            w1_floor=float(np.median(w1s)),
-            w1_floor_interval=_quantiles(w1s, q),
-        )
-    else:
-        out["reason"] = f"floor needs real samples in ≥ 2 clips, found {len(has_real)}"
+    out.update(_floor(real, name, spec, base, splits, len(gen.clips), q, rng))
+    if not len(r) and not len(g):
+        out["reason"] = "no samples on either side (e.g. no lights anywhere): not compared"
+        return out
     if not len(r) or not len(g):
         side = "real" if not len(r) else "generated"
-        out["reason"] = f"no {side} samples (e.g. no lights or no crowded frames detected)"
+        out.update(jsd=max_jsd(base), above_floor=True,
+                   reason=f"no {side} samples: scored as the worst (largest JSD)")
         return out
     out["jsd"] = jsd(histogram(r, spec), histogram(g, spec), base)
     out["w1"] = float(wasserstein_distance(r, g))
@@ -154,6 +160,30 @@ def compare_feature(
     if out["jsd_floor_interval"] is not None:
         out["above_floor"] = bool(out["jsd"] > out["jsd_floor_interval"][1])
     return out
+
+
+def _floor(real: SceneStats, name: str, spec: dict, base: float, splits: int, n_gen: int, q, rng) -> dict:
+    """Real vs real at the generated sample size: ``n_gen`` real clips (at most half) against the rest."""
+    n = len(real.clips)
+    k = min(int(n_gen), n // 2)
+    if k < 1 or splits <= 0:
+        return {"reason": f"floor needs >= 2 real clips and >= 1 generated clip, found {n} and {n_gen}"}
+    hr, rclip = _clip_histograms(real, name, spec)
+    pick = np.zeros((splits, n), bool)
+    for b in range(splits):
+        pick[b, rng.choice(n, k, replace=False)] = True
+    a, rest = pick @ hr, (~pick) @ hr
+    usable = (a.sum(1) > 0) & (rest.sum(1) > 0)
+    if not usable.any():
+        return {"floor_clips": [k, n - k],
+                "reason": f"floor: too few real samples to split ({int(hr.sum())} in {n} clips)"}
+    floors = [jsd(x, y, base) for x, y in zip(a[usable], rest[usable])]
+    r = real.samples.get(name, np.zeros(0))
+    order = np.argsort(r, kind="stable")
+    masks = pick[usable]
+    w1s = np.concatenate([_w1_split(r[order], masks[i:i + 16, rclip[order]]) for i in range(0, len(masks), 16)])
+    return {"jsd_floor": float(np.median(floors)), "jsd_floor_interval": _quantiles(floors, q),
+            "w1_floor": float(np.median(w1s)), "w1_floor_interval": _quantiles(w1s, q), "floor_clips": [k, n - k]}
 
 
 def _bootstrap_jsd(real, gen, name, spec, base, reps, q, rng) -> list[float]:
@@ -167,27 +197,32 @@ def _bootstrap_jsd(real, gen, name, spec, base, reps, q, rng) -> list[float]:
 
 
 def compare(real: SceneStats, gen: SceneStats, config: dict) -> dict:
-    """Every feature's numbers plus means over the features that have them."""
+    """Every feature's numbers, means over the nine (absent ones at their worst), and the extras."""
     rng = np.random.default_rng(int(config.get("seed", 0)))
     features = {name: compare_feature(real, gen, name, config, rng) for name in FEATURES}
+    extra = {name: compare_feature(real, gen, name, config, rng) for name in EXTRA_FEATURES}
     scored = [f for f in features.values() if f["jsd"] is not None]
     floored = [f for f in scored if f["jsd_floor"] is not None]
     return {
         "features": features,
+        "extra_features": extra,
         "mean_jsd": float(np.mean([f["jsd"] for f in scored])) if scored else None,
         "mean_jsd_floor": float(np.mean([f["jsd_floor"] for f in floored])) if floored else None,
+        "features_scored": len(scored),
         "features_above_floor": sum(bool(f["above_floor"]) for f in scored),
         "jsd_base": float(config.get("jsd_base", 2)),
+        "config_hash": config_hash(config),
+        "feature_version": FEATURE_VERSION,
     }
 
 
 def binned_pdfs(stats: SceneStats, config: dict) -> dict[str, dict]:
     """Per feature: bin edges and the probability density on them (zeros when empty)."""
     out = {}
-    for name in FEATURES:
+    for name in (*FEATURES, *EXTRA_FEATURES):
         spec = config["features"][name]
         edges = bin_edges(spec)
-        counts = histogram(stats.samples[name], spec)
+        counts = histogram(stats.samples.get(name, np.zeros(0)), spec)
         total = counts.sum()
         density = counts / (total * np.diff(edges)) if total else counts
         out[name] = {"edges": edges, "density": density, "n": int(total)}
@@ -209,8 +244,8 @@ def summary_table(result: dict, config: dict) -> str:
     for name, f in result["features"].items():
         unit = config["features"][name].get("unit", "")
         verdict = "–" if f["above_floor"] is None else ("above" if f["above_floor"] else "within")
-        if f["reason"] and f["jsd"] is None:
-            verdict = f["reason"]
+        if f["reason"]:
+            verdict = f["reason"] if f["jsd"] is None else f"{verdict} ({f['reason']})"
         lines.append(
             f"| {name} | {f['n_real']} | {f['n_generated']} | {fmt(f['jsd'], f['jsd_interval'])} | "
             f"{fmt(f['jsd_floor'], f['jsd_floor_interval'])} | {fmt(f['w1'])} {unit} | "

@@ -79,9 +79,10 @@ def load_side(specs, label: str, params: StatsParams, num_previews: int = 8, pro
     specs = [str(s) for s in ([specs] if isinstance(specs, (str, os.PathLike)) else specs)]
     if len(specs) == 1 and Path(specs[0]).is_dir() and any(Path(specs[0]).glob("*.tracks.parquet")):
         from vgtraj.extract import read_tables
+        from vgtraj.extract.tables import read_frame_counts
 
         tracks, lights = read_tables(specs[0])
-        stats = compute_stats(tracks, lights, None, params)
+        stats = compute_stats(tracks, lights, read_frame_counts(specs[0]), params)
         return Side(label, stats, specs, num_clips=len(stats.clips))
     paths = expand_shards(specs)
     return side_from_clips(iter_clips(paths), label, params, paths, num_previews, progress)
@@ -183,12 +184,16 @@ def evaluate(
     title: str | None = None,
     wandb_group: str | None = None,
     wandb_run=None,
+    compare_to: str | None = None,
+    allow_mismatch: bool = False,
 ) -> dict:
     """Compare generated clips (shards, or ``num`` clips generated from ``ckpt``) with the real ones.
 
     Writes ``metrics.json``, ``summary.md``, ``static|dynamics|lights.{png,svg}`` and ``report.html``
     under ``out`` and logs to W&B (``wandb_run`` if given, else a run of its own; mode from
-    ``wandb_mode``, else $WANDB_MODE, default offline). Returns the metrics object.
+    ``wandb_mode``, else $WANDB_MODE, default offline). ``compare_to``: another run's metrics.json,
+    reported as differences; refused when its evaluation config hash or feature version differs,
+    unless ``allow_mismatch``. Returns the metrics object.
     """
     from vgtraj.fileio import atomic_write
     from vgtraj.report.html import write_report
@@ -200,12 +205,16 @@ def evaluate(
     out.mkdir(parents=True, exist_ok=True)
     config = load_config(config_path)
     params = StatsParams.from_config(config)
+    baseline = _load_baseline(compare_to, config, allow_mismatch) if compare_to else None
     real_side = load_side(real, "real", params, progress=progress)
     if ckpt is not None:
         generated = generate_clips(ckpt, num, seconds, seed, out / "generated")
     gen_side = load_side(generated, "generated", params, progress=progress)
 
     result, pdfs = score(real_side, gen_side, config)
+    result["ladder"] = realism_ladder(real, real_side, gen_side, config, params, seed, progress)
+    if baseline is not None:
+        result["compared_to"] = _against(result, baseline, compare_to)
     result["inputs"] = {
         "real": real_side.sources,
         "generated": gen_side.sources,
@@ -219,7 +228,7 @@ def evaluate(
     for label, gif in previews.items():
         if gif:
             atomic_write(out / f"preview_{label}.gif", gif)
-    atomic_write(out / "summary.md", summary_table(result, config) + "\n")
+    atomic_write(out / "summary.md", summary_table(result, config) + "\n\n" + ladder_table(result) + "\n")
     result["wandb"] = _log_run(result, pdfs, figures, out, wandb_mode, wandb_group, wandb_run)
     atomic_write(out / "metrics.json", json.dumps(result, indent=1, default=str))
     extra = {"Safety": result["safety"], "Object permanence": result["permanence"]}
@@ -237,6 +246,97 @@ def evaluate(
     for fig in figures.values():
         plt.close(fig["fig"])
     return result
+
+
+LADDER = ("real (held out)", "frozen", "shuffled")
+
+
+def frozen_clip(clip):
+    """No motion: every frame is the clip's first frame."""
+    from vgtraj.shards import Clip
+
+    return Clip(clip.key, np.repeat(clip.frames[:1], clip.num_frames, 0), clip.meta)
+
+
+def shuffled_clip(clip, rng: np.random.Generator):
+    """No dynamics: the clip's frames in a random order (every frame stays a real frame)."""
+    from vgtraj.shards import Clip
+
+    return Clip(clip.key, clip.frames[rng.permutation(clip.num_frames)], clip.meta)
+
+
+def realism_ladder(real_specs, real: Side, gen: Side, config: dict, params: StatsParams, seed: int = 0,
+                   progress: bool = False) -> dict:
+    """The same comparison for trivial baselines, so each generated number sits between them.
+
+    ``k`` = as many real clips as generated ones (at most half) are held out; the other real clips are
+    the reference for every rung: the held-out clips as they are ("as good as more real data"), frozen
+    at their first frame (no motion) and shuffled in time (no dynamics). Needs the real clips' frames,
+    so it is only built from shards (not from an extracted-tables folder).
+    """
+    from itertools import islice
+
+    from vgtraj.shards import expand_shards, iter_clips
+
+    specs = [str(s) for s in ([real_specs] if isinstance(real_specs, (str, os.PathLike)) else real_specs)]
+    if len(specs) == 1 and Path(specs[0]).is_dir() and any(Path(specs[0]).glob("*.tracks.parquet")):
+        return {"reason": "the real side is an extracted-tables folder: no frames for the baselines"}
+    keys = np.array(sorted(real.stats.clips), dtype=object)
+    k = min(gen.num_clips, len(keys) // 2)
+    if k < 1:
+        return {"reason": f"the ladder needs >= 2 real clips, found {len(keys)}"}
+    rng = np.random.default_rng(seed)
+    held = set(rng.choice(keys, k, replace=False).tolist())
+    reference = real.stats.subset(np.array([c for c in keys if c not in held], dtype=object))
+    clips = [c for c in islice(iter_clips(expand_shards(specs)), len(keys)) if c.key in held]
+    quick = dict(config, bootstrap=0, floor_splits=0)
+    rungs = {"real (held out)": real.stats.subset(np.array(sorted(held), dtype=object))}
+    for name, make in (("frozen", frozen_clip), ("shuffled", lambda c: shuffled_clip(c, rng))):
+        side = side_from_clips((make(c) for c in clips), name, params, ["ladder"], 0, progress)
+        rungs[name] = side.stats
+    out = {"held_out_clips": k, "reference_clips": len(keys) - k, "rungs": {}}
+    for name, stats in rungs.items():
+        res = compare(reference, stats, quick)
+        out["rungs"][name] = {"mean_jsd": res["mean_jsd"],
+                              "features": {f: v["jsd"] for f, v in res["features"].items()}}
+    res = compare(reference, gen.stats, quick)
+    out["rungs"]["generated"] = {"mean_jsd": res["mean_jsd"], "features": {f: v["jsd"] for f, v in res["features"].items()}}
+    return out
+
+
+def _load_baseline(path, config: dict, allow_mismatch: bool) -> dict:
+    """Another run's metrics.json, checked for the same evaluation config hash and feature version."""
+    from vgtraj.errors import InputError
+    from vgtraj.metrics.divergence import config_hash
+    from vgtraj.metrics.scene_stats import FEATURE_VERSION
+
+    try:
+        other = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(path, f"cannot read the metrics to compare with: {exc}") from None
+    if not isinstance(other, dict) or "features" not in other:
+        raise InputError(path, "not a vgtraj eval metrics.json (no 'features')")
+    mine = (config_hash(config), FEATURE_VERSION)
+    theirs = (other.get("config_hash"), other.get("feature_version"))
+    if mine != theirs and not allow_mismatch:
+        raise InputError(path, f"evaluated with config hash {theirs[0]} / feature version {theirs[1]}, this run "
+                               f"uses {mine[0]} / {mine[1]}: the numbers are not comparable "
+                               "(pass --allow-config-mismatch to compare anyway)")
+    return other
+
+
+def _against(result: dict, other: dict, path) -> dict:
+    def delta(a, b):
+        return None if a is None or b is None else a - b
+
+    return {
+        "path": str(path),
+        "config_matches": other.get("config_hash") == result["config_hash"]
+        and other.get("feature_version") == result["feature_version"],
+        "mean_jsd_delta": delta(result["mean_jsd"], other.get("mean_jsd")),
+        "jsd_delta": {n: delta(f["jsd"], (other["features"].get(n) or {}).get("jsd"))
+                      for n, f in result["features"].items()},
+    }
 
 
 def preview_gif(clips, max_frames: int = 100) -> bytes:
@@ -282,6 +382,28 @@ def _log_run(result, pdfs, figures, out: Path, mode, group, run) -> dict:
 
 def print_summary(result: dict, config_path: str | None = None) -> None:
     print(summary_table(result, load_config(config_path)))
+    print()
+    print(ladder_table(result))
+    if result.get("compared_to"):
+        c = result["compared_to"]
+        print(f"\nmean JSD {result['mean_jsd']:.3f}, {c['mean_jsd_delta']:+.3f} against {c['path']}"
+              + ("" if c["config_matches"] else " (different evaluation config: not comparable)"))
+
+
+def ladder_table(result: dict) -> str:
+    """Markdown: mean JSD and per-feature JSD of each rung against the same held-out reference."""
+    ladder = result.get("ladder") or {}
+    if "rungs" not in ladder:
+        return f"Realism ladder: {ladder.get('reason', 'not computed')}"
+    names = list(next(iter(ladder["rungs"].values()))["features"])
+    lines = [f"Realism ladder ({ladder['held_out_clips']} clips per rung against {ladder['reference_clips']} "
+             "other real clips; JSD, lower is better):", "",
+             "| rung | mean JSD | " + " | ".join(names) + " |", "|---|---:|" + "---:|" * len(names)]
+    for rung, r in ladder["rungs"].items():
+        cells = ["–" if r["features"][n] is None else f"{r['features'][n]:.3f}" for n in names]
+        mean = "–" if r["mean_jsd"] is None else f"{r['mean_jsd']:.3f}"
+        lines.append(f"| {rung} | {mean} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def synthetic_tables(num_clips: int, frames: int, agents: int, seed: int = 0) -> tuple[dict, dict]:

@@ -4,18 +4,27 @@ Input are the extraction tables (``vgtraj.extract``): ``tracks`` (one row per de
 ego frame, metres) and ``lights`` (one row per light per frame). Every sample keeps the clip it came from,
 so divergences can split and bootstrap by clip (``vgtraj.metrics.divergence``).
 
-Definitions (stated once here, used everywhere):
+Definitions (stated once here, used everywhere; ``FEATURE_VERSION`` changes when one does):
 
-- *road users* are the ego and the ``agent`` rows; *identified objects* are road users and lights.
-- ``sizes``: box area (m²) of every agent and light detection fully inside the frame (cut boxes would
-  shrink the area); ego excluded (one constant size). Bimodal: lights ≈ 4 m², road users ≈ 12–14 m².
-- ``min_center_distance``: smallest centre-to-centre distance between road users, per frame with more
-  than two road users (ego included).
-- ``density``: road users per frame (ego included, so an empty road is 1).
-- ``unknown_per_frame``: ``unknown`` detections per frame (frames without any count as 0).
-- ``rel_speed`` / ``rel_accel``: per agent detection, as extracted (relative to the ego).
-- ``min_edge_distance``: smallest gap between the box polygons of two road users, per frame with at least
-  two; 0 when boxes overlap.
+- Frames: every frame of every clip counts, frames without any detection included; a clip's frame
+  count comes from its meta (shards) or its tables (``vgtraj.extract.tables`` stores it), never from
+  the last row seen.
+- Objects: *road users* are the ego and the ``agent`` rows; *identified objects* are road users and
+  lights (the paper's word). Every detection is used, border-touching ones included: the round trip
+  scores boxes down to 25 % visible (and reports the rest) against their visible part, which is what
+  a detected centre is.
+- ``sizes``: box area (m²) of every non-ego identified object not touching the border (a cut box's
+  area is not its size); the ego is one constant size. Bimodal: lights ≈ 4 m², road users ≈ 12–14 m².
+- ``density``: identified objects per frame (ego and lights included, so an empty road is 1).
+- ``unknown_per_frame``: ``unknown`` detections per frame.
+- ``min_center_distance`` / ``min_edge_distance``: smallest centre-to-centre distance / gap between
+  the box polygons (0 when they overlap) over pairs of road users, one sample per frame with at least
+  two road users (the same frames for both).
+- ``rel_speed`` / ``rel_accel``: the paper's signed relative motion: velocity / acceleration of each
+  agent detection relative to the ego, along the ego heading (``rel_vx`` / ``rel_ax``): positive for
+  road users overtaking the ego, negative for oncoming ones and those the ego overtakes. One sample
+  per agent detection with an estimate. Extra (not among the nine): ``rel_speed_magnitude`` (|v_rel|)
+  and ``rel_accel_magnitude`` (d|v_rel|/dt).
 - ``ego_speed_green`` / ``ego_speed_red``: ego speed (m/s) in frames where a light of that state is within
   ``near_light_m`` of the ego centre (one sample per frame).
 - safety: ``collision_rate`` = fraction of frames where two road-user boxes overlap; a red-light violation
@@ -33,6 +42,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vgtraj.errors import InputError
+
 FEATURES = (
     "sizes",
     "min_center_distance",
@@ -44,6 +55,8 @@ FEATURES = (
     "ego_speed_green",
     "ego_speed_red",
 )
+EXTRA_FEATURES = ("rel_speed_magnitude", "rel_accel_magnitude")  # reported, not in the mean
+FEATURE_VERSION = 2  # 1: magnitudes as rel_speed/rel_accel, density without lights, centre distance at > 2
 CATEGORIES = ("ego", "agent", "light", "unknown")  # integer category codes index this tuple
 RED, GREEN = 1, 3
 
@@ -109,13 +122,19 @@ def _take(cols: dict, mask: np.ndarray) -> dict:
 
 
 def _frame_counts(tracks: dict, lights: dict, num_frames: dict | None) -> dict[str, int]:
-    """Frames per clip: from the clips' meta when given, else up to the last frame seen."""
+    """Frames per clip: ``num_frames`` (clip meta or the tables' stored counts) for every clip it names;
+    only a clip it does not name (in-memory tables without counts) is sized by its last row. A row
+    beyond its clip's stated length is an error, not a longer clip."""
     counts = {str(k): int(v) for k, v in (num_frames or {}).items()}
+    stated = set(counts)
     for cols in (tracks, lights):
         if not cols:
             continue
         for clip, frame in zip(cols["clip"].astype(str), cols["frame"]):
-            if num_frames is None or clip not in counts:
+            if clip in stated:
+                if int(frame) >= counts[clip]:
+                    raise InputError(clip, f"row at frame {int(frame)} but the clip has {counts[clip]} frames")
+            else:
                 counts[clip] = max(counts.get(clip, 0), int(frame) + 1)
     return counts
 
@@ -229,27 +248,28 @@ def compute_stats(
         road = _take(road, order)
     rkey = road.get("_key", np.zeros(0, np.int64))
     per_frame_road = np.bincount(rkey, minlength=total_frames)
-    put("density", per_frame_road, np.arange(total_frames))
+    lights_per_frame = np.bincount(key[cat == "light"], minlength=total_frames)
+    put("density", per_frame_road + lights_per_frame, np.arange(total_frames))
     unknown_key = key[cat == "unknown"]
     put("unknown_per_frame", np.bincount(unknown_key, minlength=total_frames), np.arange(total_frames))
 
     i, j = _same_frame_pairs(rkey)
     centre = np.hypot(road["x"][i] - road["x"][j], road["y"][i] - road["y"][j]) if len(i) else np.zeros(0)
     min_centre = _per_frame_min(rkey[i], centre, total_frames)
-    crowded = np.nonzero(per_frame_road > 2)[0]
-    put("min_center_distance", min_centre[crowded], crowded)
+    paired = np.nonzero(per_frame_road >= 2)[0]
+    put("min_center_distance", min_centre[paired], paired)
     if len(i):
         corners = box_corners(*(road[c].astype(np.float64) for c in ("x", "y", "heading", "length", "width")))
         gap = box_gap(corners[i], corners[j])
     else:
         gap = np.zeros(0)
     min_gap = _per_frame_min(rkey[i], gap, total_frames)
-    paired = np.nonzero(np.isfinite(min_gap))[0]
     put("min_edge_distance", min_gap[paired], paired)
 
     agent = cat == "agent"
-    for name in ("rel_speed", "rel_accel"):
-        values = tracks.get(name, np.zeros(len(cat))).astype(np.float64)
+    for name, column in (("rel_speed", "rel_vx"), ("rel_accel", "rel_ax"), ("rel_speed_magnitude", "rel_speed"),
+                         ("rel_accel_magnitude", "rel_accel")):
+        values = tracks.get(column, np.full(len(cat), np.nan)).astype(np.float64)
         ok = agent & np.isfinite(values)
         put(name, values[ok], key[ok])
 

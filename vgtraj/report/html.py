@@ -50,6 +50,8 @@ def metrics_table(result: dict, config: dict) -> str:
             verdict, cls = "no floor", ""
         else:
             verdict, cls = ("above floor", "above") if f["above_floor"] else ("within floor", "within")
+            if f.get("reason"):
+                verdict += f" ({html.escape(f['reason'])})"
         rows.append(
             f"<tr class='{cls}'><td>{html.escape(name)}</td><td>{f['n_real']}</td><td>{f['n_generated']}</td>"
             f"<td>{_interval(f['jsd'], f['jsd_interval'])}</td>"
@@ -59,6 +61,24 @@ def metrics_table(result: dict, config: dict) -> str:
             f"<td>{verdict}</td></tr>"
         )
     return f"<table id='metrics'>{head}{''.join(rows)}</table>"
+
+
+def ladder_html(result: dict) -> str:
+    """The realism ladder: each rung's JSD against the same held-out real reference."""
+    ladder = result.get("ladder") or {}
+    if "rungs" not in ladder:
+        return f"<h2>Realism ladder</h2><p class='note'>{html.escape(ladder.get('reason', 'not computed'))}</p>"
+    names = list(next(iter(ladder["rungs"].values()))["features"])
+    head = "<tr><th>rung</th><th>mean JSD</th>" + "".join(f"<th>{html.escape(n)}</th>" for n in names) + "</tr>"
+    body = "".join(
+        f"<tr><td>{html.escape(rung)}</td><td>{_fmt(r['mean_jsd'])}</td>"
+        + "".join(f"<td>{_fmt(r['features'][n])}</td>" for n in names) + "</tr>"
+        for rung, r in ladder["rungs"].items())
+    return (f"<h2>Realism ladder</h2><p class='note'>{ladder['held_out_clips']} real clips held out and, from the "
+            "same clips, frozen at their first frame (no motion) and shuffled in time (no dynamics), each "
+            f"compared with the other {ladder['reference_clips']} real clips, like the generated clips: a "
+            "generated number belongs between the held-out row and the trivial ones.</p>"
+            f"<table id='ladder'>{head}{body}</table>")
 
 
 def dict_table(rows: dict[str, dict], table_id: str) -> str:
@@ -96,11 +116,16 @@ def write_report(
     parts.append(
         f"<p>Mean JSD over features: <b>{_fmt(mean)}</b> (real-vs-real floor {_fmt(floor)}); "
         f"{result.get('features_above_floor', 0)} of {len(result['features'])} features above their floor. "
-        f"JSD base {result.get('jsd_base', 2):g} on fixed bins; W1 on raw samples; floor = median over "
-        "random disjoint halves of the real clips, intervals are bootstrap quantiles; likelihood (WOSAC-style, "
-        "higher is better) = exp(mean log-probability of the real values under the generated histogram).</p>"
+        f"JSD base {result.get('jsd_base', 2):g} on fixed bins; a feature with samples on one side only counts "
+        "as the worst (JSD 1, above floor); W1 on raw samples; floor = median JSD between as many real clips "
+        "as there are generated ones and the other real clips (its interval: quantiles over random splits; "
+        "'above' = beyond the upper one); JSD intervals are bootstrap quantiles (clips resampled with "
+        "replacement); likelihood (WOSAC-style, higher is better) = exp(mean log-probability of the real "
+        "values under the generated histogram). Evaluation config hash "
+        f"{html.escape(str(result.get('config_hash')))}, feature version {result.get('feature_version')}.</p>"
     )
     parts.append("<h2>Divergences</h2>" + metrics_table(result, config))
+    parts.append(ladder_html(result))
     for fig_name, png in figures.items():
         uri = data_uri(Path(png).read_bytes(), "image/png")
         parts.append(
