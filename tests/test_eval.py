@@ -192,6 +192,31 @@ def test_callback_logs_scene_statistics_during_training(tmp_path_factory, tmp_pa
         "lights",
     }
     assert list((media / "table" / "eval").glob("pdfs*.json"))
+    import csv
+
+    with open(tmp_path / "metrics.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("eval/structure/agents_per_frame")]
+    assert rows and {"eval/mean_jsd", "eval/structure/ego_present", "eval/structure_real/lane_share",
+                     "eval/features_above_floor"} <= set(rows[0])
+    assert main(["report", str(tmp_path)]) == 0
+    html = (tmp_path / "report.html").read_text()
+    assert "id='learning-curves'" in html and "eval/structure/lane_share" in html
+
+
+def test_training_report_plots_the_logged_evaluations(tmp_path, capsys):
+    header = ["epoch", "step", "loss/d", "eval/mean_jsd", "eval/sizes/jsd", "eval/structure/agents_per_frame",
+              "eval/structure_real/agents_per_frame", "eval/structure/diversity"]
+    lines = [",".join(header), "0,10,0.5,,,,,"]
+    for step, jsd in ((100, 0.9), (200, 0.6), (300, 0.4)):
+        lines.append(f"0,{step},,{jsd},{jsd},{jsd:.1f},1.2,{1 - jsd:.1f}")
+    (tmp_path / "metrics.csv").write_text("\n".join(lines) + "\n")
+    assert main(["report", str(tmp_path)]) == 0
+    html = (tmp_path / "report.html").read_text()
+    assert "id='learning-curves'" in html and html.count("data:image/png;base64,") == 1
+    assert "<td>eval/mean_jsd</td><td>300</td><td>0.400</td>" in html
+    (tmp_path / "metrics.csv").write_text("epoch,step,loss/d\n0,1,0.5\n")
+    assert main(["report", str(tmp_path)]) == 2
+    assert "no eval/* columns" in capsys.readouterr().err
 
 
 def test_extracted_tables_folder_gives_the_same_statistics_as_the_shards(shards, tmp_path):

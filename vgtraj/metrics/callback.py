@@ -1,10 +1,19 @@
 """Scene-statistics evaluation during training: every N iterations, G_ema clips vs cached real statistics.
 
 Generates ``num_clips`` clips of ``seconds`` with the module's ``G_ema`` (through
-``vgtraj.training.generate``, so they match ``vgtraj generate``), runs the extraction, and logs the
-divergences (``eval/<feature>/jsd`` ...), the three paper figures and the binned PDFs to every logger
-(images and tables only to W&B loggers). Real statistics are computed once per fit and kept in memory.
-Runs on global rank zero only; the other ranks wait at nothing (no collective ops are issued).
+``vgtraj.training.generate``, so they match ``vgtraj generate``) and logs to every logger (so to
+``metrics.csv`` as well as W&B; images and tables only to W&B loggers):
+
+* the structural read (``vgtraj.metrics.structure``) of the samples, ``eval/structure/<measure>``
+  (agents per frame, ego present, lane share, diversity, ...), next to the real clips' values,
+  ``eval/structure_real/<measure>``; it needs no tracks, so it moves from the first evaluations on;
+* the divergences of the nine features (``eval/<feature>/jsd``, ``eval/mean_jsd``,
+  ``eval/features_above_floor``; a feature the samples never show counts as JSD 1), the three
+  paper figures and the binned PDFs.
+
+Real statistics are computed once per fit and kept in memory. ``vgtraj report RUN_DIR`` plots every
+``eval/*`` column of the run's metrics.csv against the iteration. Runs on global rank zero only; the
+other ranks wait at nothing (no collective ops are issued).
 """
 
 from __future__ import annotations
@@ -20,6 +29,23 @@ from vgtraj.errors import VgtrajError
 log = logging.getLogger(__name__)
 
 
+STRUCTURE_KEYS = ("agents_per_frame", "ego_present", "lane_share", "lights_per_frame", "unknown_per_frame",
+                  "diversity", "temporal_l1")
+
+
+def eval_scalars(result: dict) -> dict:
+    """The scalars one evaluation logs (metrics.csv columns): JSD/W1 per feature, means, structure."""
+    scalars = {f"eval/{n}/{k}": f[k] for n, f in result["features"].items() for k in ("jsd", "w1")
+               if f[k] is not None}
+    for key in ("mean_jsd", "mean_jsd_floor", "features_above_floor"):
+        if result.get(key) is not None:
+            scalars[f"eval/{key}"] = float(result[key])
+    for side, prefix in (("generated", "eval/structure"), ("real", "eval/structure_real")):
+        values = (result.get("structure") or {}).get(side) or {}
+        scalars.update({f"{prefix}/{k}": float(values[k]) for k in STRUCTURE_KEYS if values.get(k) is not None})
+    return scalars
+
+
 class SceneStatsEval(L.Callback):
     """Scene statistics of G_ema clips against the real ones, every ``every`` iterations.
 
@@ -32,6 +58,8 @@ class SceneStatsEval(L.Callback):
         config: evaluation config with the fixed bins (default ``conf/eval/default.yaml``).
         seed: base seed of the generated clips (the same clips at every evaluation, so curves are smooth).
         save_dir: where figures go (default ``<default_root_dir>/eval``).
+        at_end: also evaluate when training ends (unless the last iteration was just evaluated).
+        structure_clips: real clips kept for the structural reference (cropped to the samples' length).
     """
 
     def __init__(
@@ -44,20 +72,33 @@ class SceneStatsEval(L.Callback):
         config: str | None = None,
         seed: int = 777,
         save_dir: str | None = None,
+        at_end: bool = True,
+        structure_clips: int = 32,
     ):
         self.real, self.every, self.num_clips, self.seconds = real, every, num_clips, seconds
         self.max_real_clips, self.config_path = max_real_clips, config
-        self.seed, self.save_dir = seed, save_dir
+        self.seed, self.save_dir, self.at_end, self.structure_clips = seed, save_dir, at_end, structure_clips
         self._real = None
+        self._real_frames: list = []
+        self._real_structure: dict | None = None
+        self._last_step = -1
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
         step = trainer.global_step
         if self.every <= 0 or step == 0 or step % self.every or not trainer.is_global_zero:
             return
+        self._run(trainer, pl_module)
+
+    def on_train_end(self, trainer, pl_module):
+        if self.at_end and self.every > 0 and trainer.is_global_zero and trainer.global_step != self._last_step:
+            self._run(trainer, pl_module)
+
+    def _run(self, trainer, pl_module):
+        self._last_step = trainer.global_step
         try:
             self.evaluate(trainer, pl_module)
-        except VgtrajError as exc:  # e.g. nothing extractable yet: training goes on, the reason is logged
-            log.warning("iteration %d: scene-stats evaluation skipped: %s", step, exc)
+        except VgtrajError as exc:  # e.g. no real shards: training goes on, the reason is logged
+            log.warning("iteration %d: scene-stats evaluation skipped: %s", trainer.global_step, exc)
 
     def _real_side(self, trainer, params):
         if self._real is None:
@@ -72,9 +113,34 @@ class SceneStatsEval(L.Callback):
                     "SceneStatsEval needs real= shards (the data module exposes no shard_paths)"
                 )
             specs = [specs] if isinstance(specs, str) else list(specs)
+            kept = self._real_frames
+
+            def keep(clips):  # the first few clips' frames also serve the structural reference
+                from vgtraj.shards import Clip
+
+                for clip in clips:
+                    if len(kept) < self.structure_clips:
+                        n = max(1, round(self.seconds * float(clip.meta.get("fps") or 10.0)))
+                        kept.append(Clip(clip.key, clip.frames[:n].copy(), clip.meta))
+                    yield clip
+
             clips = islice(iter_clips(specs), self.max_real_clips)
-            self._real = side_from_clips(clips, "real", params, [str(s) for s in specs], 0, progress=False)
+            self._real = side_from_clips(keep(clips), "real", params, [str(s) for s in specs], 0, progress=False)
         return self._real
+
+    def structure(self, clips) -> tuple[dict, dict | None]:
+        """Structural read of the generated clips, and of the real ones (cropped to the same length)."""
+        import numpy as np
+
+        from vgtraj.metrics.structure import structural_stats
+
+        t = clips[0].num_frames
+        if self._real_structure is None:
+            real = [c.frames[:t] for c in self._real_frames if c.num_frames >= t]
+            if real:
+                self._real_structure = structural_stats(np.stack(real), self._real_frames[0].meta)
+        gen = structural_stats(np.stack([c.frames for c in clips]), clips[0].meta, reference=self._real_structure)
+        return gen, self._real_structure
 
     def generated_clips(self, pl_module) -> list:
         """``num_clips`` G_ema clips as Clip objects with the data's raster meta (for the extraction)."""
@@ -116,24 +182,20 @@ class SceneStatsEval(L.Callback):
         config = load_config(self.config_path)
         params = StatsParams.from_config(config)
         real = self._real_side(trainer, params)
-        gen = side_from_clips(
-            self.generated_clips(pl_module), "generated", params, ["G_ema"], 0, progress=False
-        )
+        clips = self.generated_clips(pl_module)
+        structure, real_structure = self.structure(clips)
+        gen = side_from_clips(clips, "generated", params, ["G_ema"], 0, progress=False)
         result, pdfs = score(real, gen, config)
+        result["structure"] = {"generated": structure, "real": real_structure}
         step = trainer.global_step
         out = Path(self.save_dir or Path(trainer.default_root_dir) / "eval") / f"iter-{step:07d}"
         figures = eval_figures(pdfs, config, result, out)
-        scalars = {
-            f"eval/{n}/{k}": f[k]
-            for n, f in result["features"].items()
-            for k in ("jsd", "w1")
-            if f[k] is not None
-        }
-        scalars.update({"eval/mean_jsd": result["mean_jsd"]} if result["mean_jsd"] is not None else {})
+        scalars = eval_scalars(result)
         for logger in trainer.loggers:
             experiment = getattr(logger, "experiment", None)
             if type(logger).__name__ == "WandbLogger" and experiment is not None:
                 payload = wandb_payload(result, pdfs, figures)
+                payload.update(scalars)
                 payload["trainer/global_step"] = step
                 experiment.log(payload)
             else:
@@ -141,10 +203,16 @@ class SceneStatsEval(L.Callback):
         for fig in figures.values():
             plt.close(fig["fig"])
         log.info(
-            "iteration %d: scene-stats mean JSD %s (floor %s), figures in %s",
+            "iteration %d: scene-stats mean JSD %s (floor %s); agents/frame %.2f (real %s), ego %.2f, "
+            "lanes %.2f, diversity %s; figures in %s",
             step,
             result["mean_jsd"],
             result["mean_jsd_floor"],
+            structure["agents_per_frame"],
+            None if real_structure is None else round(real_structure["agents_per_frame"], 2),
+            structure["ego_present"],
+            structure["lane_share"],
+            None if structure["diversity"] is None else round(structure["diversity"], 2),
             out,
         )
         return result

@@ -75,6 +75,17 @@ def register(commands, bench) -> None:
     )
     t.set_defaults(func=_trial, accepts_extra=True)
 
+    r = commands.add_parser(
+        "report",
+        help="report.html of a training run: scene statistics against the iteration",
+        description="Read RUN_DIR/metrics.csv (written by `vgtraj train`) and plot every eval/* scalar the "
+        "SceneStatsEval callback logged (mean JSD, per-feature JSD, agents per frame, ego present, lane "
+        "share, diversity) against the iteration, with the latest paper figures; writes RUN_DIR/report.html.",
+    )
+    r.add_argument("run_dir", help="the run's trainer.default_root_dir")
+    r.add_argument("--out", default=None, help="output HTML (default RUN_DIR/report.html)")
+    r.set_defaults(func=_report)
+
     b = bench.add_parser(
         "eval", help="scene statistics + divergences (with floors) on synthetic tables (JSON)"
     )
@@ -107,6 +118,13 @@ def _eval(args) -> int:
     print(f"report: {args.out}/report.html")
     if args.json:
         print(json.dumps(result, default=str))
+    return 0
+
+
+def _report(args) -> int:
+    from vgtraj.report.html import write_training_report
+
+    print(f"report: {write_training_report(args.run_dir, args.out)}")
     return 0
 
 

@@ -152,3 +152,44 @@ def write_report(
     atomic_write(path, "".join(parts))
     return path
 
+
+
+def write_training_report(run_dir, out: Path | None = None) -> Path:
+    """``RUN_DIR/report.html``: the run's evaluation scalars against the iteration (from metrics.csv),
+    the latest evaluation's paper figures (``RUN_DIR/eval/iter-*``) and the last values as a table."""
+    from vgtraj.errors import InputError
+    from vgtraj.metrics.scene_stats import FEATURES
+    from vgtraj.report.plots import learning_curves, read_curves
+
+    run_dir = Path(run_dir)
+    csv_path = run_dir / "metrics.csv"
+    if not csv_path.is_file():
+        raise InputError(run_dir, "no metrics.csv: not a `vgtraj train` run folder (trainer.default_root_dir)")
+    curves = read_curves(csv_path)
+    if not curves:
+        raise InputError(csv_path, "no eval/* columns: the run has no SceneStatsEval evaluation yet "
+                                   "(enable it in the preset, see the README)")
+    out = Path(out or run_dir / "report.html")
+    paths = learning_curves(curves, FEATURES, out.parent / "learning_curves")
+    parts = [
+        f"<!doctype html><html><head><meta charset='utf-8'><title>vgtraj run {html.escape(run_dir.name)}</title>",
+        f"<style>{STYLE}</style></head><body><h1>Training run {html.escape(str(run_dir))}</h1>",
+        "<p>Scene statistics of G_ema samples (SceneStatsEval) against the iteration. Divergences: lower is "
+        "better, a feature the samples never show counts as JSD 1. Structure: the samples' agents per frame, "
+        "ego presence, lane-grey share and diversity (mean pairwise frame distance relative to the real "
+        "clips'; collapse reads as 0); dashed lines are the real clips' values.</p>",
+        f"<h2>Learning curves</h2><img id='learning-curves' src='{data_uri(paths['png'].read_bytes(), 'image/png')}'>",
+    ]
+    last = {k: (int(v[0][-1]), float(v[1][-1])) for k, v in sorted(curves.items()) if len(v[0])}
+    rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{step}</td><td>{_fmt(val)}</td></tr>"
+                   for k, (step, val) in last.items())
+    parts.append(f"<h2>Last values</h2><table id='last'><tr><th>scalar</th><th>iteration</th><th>value</th></tr>"
+                 f"{rows}</table>")
+    evals = sorted((run_dir / "eval").glob("iter-*")) if (run_dir / "eval").is_dir() else []
+    if evals:
+        parts.append(f"<h2>Latest evaluation ({html.escape(evals[-1].name)})</h2>")
+        for png in sorted(evals[-1].glob("*.png")):
+            parts.append(f"<img alt='{html.escape(png.stem)}' src='{data_uri(png.read_bytes(), 'image/png')}'>")
+    parts.append("</body></html>")
+    atomic_write(out, "".join(parts))
+    return out

@@ -114,3 +114,79 @@ def sweep_figure(rows: list[dict], param: str, features, stem: Path) -> dict[str
     paths = save_figure(fig, stem)
     plt.close(fig)
     return paths
+
+
+def read_curves(csv_path: Path, prefix: str = "eval/") -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """{column: (steps, values)} for every ``prefix`` column of a Lightning metrics.csv (blank cells skipped)."""
+    import csv
+
+    curves: dict[str, list] = {}
+    with open(csv_path, newline="") as f:
+        for row in csv.DictReader(f):
+            try:
+                step = float(row.get("step") or "nan")
+            except ValueError:
+                continue
+            for key, cell in row.items():
+                if key and key.startswith(prefix) and cell not in (None, ""):
+                    try:
+                        curves.setdefault(key, []).append((step, float(cell)))
+                    except ValueError:
+                        continue
+    out = {}
+    for key, pts in curves.items():
+        pts = sorted(p for p in pts if np.isfinite(p[0]))
+        out[key] = (np.array([p[0] for p in pts]), np.array([p[1] for p in pts]))
+    return out
+
+
+CURVE_PANELS = {
+    "divergence": ("eval/mean_jsd", "eval/mean_jsd_floor", "eval/features_above_floor"),
+    "structure": ("agents_per_frame", "ego_present", "lane_share", "diversity"),
+}
+
+
+def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
+    """Evaluation scalars against the iteration: mean JSD (+ floor, features above it), each feature's JSD,
+    and the structural measures of the samples with the real clips' values as dashed lines."""
+    fig, axes = plt.subplots(1, 4, figsize=(19, 3.8))
+    ax = axes[0]
+    for key, style in (("eval/mean_jsd", "-o"), ("eval/mean_jsd_floor", "--")):
+        if key in curves:
+            ax.plot(*curves[key], style, label=key.split("/")[-1], color="black" if style == "-o" else "grey")
+    ax.set_ylim(0, 1)
+    ax.set_title("mean JSD of the nine features (lower is better)", fontsize=9)
+    if "eval/features_above_floor" in curves:
+        twin = ax.twinx()
+        twin.plot(*curves["eval/features_above_floor"], ":s", color="#d62728", label="features above floor")
+        twin.set_ylim(0, len(features))
+        twin.set_ylabel("features above floor", color="#d62728")
+    ax = axes[1]
+    for name in features:
+        key = f"eval/{name}/jsd"
+        if key in curves:
+            ax.plot(*curves[key], marker=".", label=name)
+    ax.set_ylim(0, 1)
+    ax.set_title("JSD per feature", fontsize=9)
+    for ax, keys, title in ((axes[2], ("agents_per_frame", "lights_per_frame", "unknown_per_frame"),
+                             "objects per frame (dashed: real)"),
+                            (axes[3], ("ego_present", "lane_share", "diversity", "temporal_l1"),
+                             "ego present, lane share, diversity (dashed: real)")):
+        for i, name in enumerate(keys):
+            color = f"C{i}"
+            if f"eval/structure/{name}" in curves:
+                ax.plot(*curves[f"eval/structure/{name}"], "-o", color=color, label=name)
+            real = curves.get(f"eval/structure_real/{name}")
+            if real is not None and len(real[1]):
+                ax.axhline(real[1][-1], color=color, linestyle="--", linewidth=1)
+            elif name == "diversity" and f"eval/structure/{name}" in curves:
+                ax.axhline(1.0, color=color, linestyle="--", linewidth=1)  # diversity is relative to real
+        ax.set_title(title, fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("iteration")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    paths = save_figure(fig, stem)
+    plt.close(fig)
+    return paths
