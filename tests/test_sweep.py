@@ -97,7 +97,8 @@ def test_local_runner_runs_trials_offline_in_one_group_and_compares_them(tmp_pat
         out.mkdir(parents=True)
         ppm = float(args["ppm"])
         metrics = {"mean_jsd": 1 / ppm, "mean_jsd_floor": 0.01, "features": {"sizes": {"jsd": ppm / 10}},
-                   "env": [os.environ["WANDB_MODE"], os.environ["WANDB_RUN_GROUP"]]}
+                   "env": [os.environ["WANDB_MODE"], os.environ["WANDB_RUN_GROUP"]],
+                   "config_hash": args.get("hash", "h1"), "feature_version": 2}
         (out / "metrics.json").write_text(json.dumps(metrics))
         sys.exit(3 if ppm == 6 else 0)
     """)
@@ -123,3 +124,23 @@ def test_local_runner_runs_trials_offline_in_one_group_and_compares_them(tmp_pat
     assert table[1]["sizes_jsd"] == "0.5" and "fixed" not in table[0]
     assert (tmp_path / "out" / "sweep.png").stat().st_size > 0
     assert "| 01-5 | 5 | ok |" in (tmp_path / "out" / "sweep_results.md").read_text()
+
+
+def test_trials_evaluated_with_different_configs_get_no_comparison_figure(tmp_path, capsys):
+    program = tmp_path / "trial.py"
+    program.write_text(textwrap.dedent("""
+        import json, os, sys
+        from pathlib import Path
+        args = dict(a[2:].split("=", 1) for a in sys.argv[1:])
+        out = Path(os.environ["VGTRAJ_TRIAL_DIR"]) / "eval"
+        out.mkdir(parents=True)
+        metrics = {"mean_jsd": 0.3, "features": {}, "config_hash": args["hash"], "feature_version": 2}
+        (out / "metrics.json").write_text(json.dumps(metrics))
+    """))
+    path = tmp_path / "mixed.yaml"
+    path.write_text(yaml.safe_dump({"name": "m", "method": "grid", "command": ["${interpreter}", str(program), "${args}"],
+                                    "parameters": {"hash": {"values": ["aaa", "bbb"]}}}))
+    run_sweep(path, out=tmp_path / "out")
+    assert "2 different evaluation configs" in capsys.readouterr().out
+    assert not (tmp_path / "out" / "sweep.png").exists()
+    assert "aaa" in (tmp_path / "out" / "sweep_results.csv").read_text()

@@ -186,7 +186,9 @@ def _trial_scores(metrics_path: Path) -> dict:
     if not metrics_path.is_file():
         return {}
     result = json.loads(metrics_path.read_text())
-    scores = {"mean_jsd": result.get("mean_jsd"), "mean_jsd_floor": result.get("mean_jsd_floor")}
+    scores = {"mean_jsd": result.get("mean_jsd"), "mean_jsd_floor": result.get("mean_jsd_floor"),
+              "features_above_floor": result.get("features_above_floor"),
+              "config_hash": result.get("config_hash"), "feature_version": result.get("feature_version")}
     for feature in FEATURES:
         f = result.get("features", {}).get(feature, {})
         scores[f"{feature}_jsd"] = f.get("jsd")
@@ -206,8 +208,10 @@ def write_comparison(rows: list[dict], keys: list[str], out: Path) -> dict[str, 
         "status",
         "mean_jsd",
         "mean_jsd_floor",
+        "features_above_floor",
         "collision_rate",
         *(f"{f}_jsd" for f in FEATURES),
+        "config_hash",
     ]
     table = [{c: r.get(c) for c in cols} for r in rows]
     csv_path, md_path = out / "sweep_results.csv", out / "sweep_results.md"
@@ -223,6 +227,11 @@ def write_comparison(rows: list[dict], keys: list[str], out: Path) -> dict[str, 
     md += ["| " + " | ".join(cell(r[c]) for c in cols) + " |" for r in table]
     md_path.write_text("\n".join(md) + "\n")
     paths = {"csv": csv_path, "md": md_path}
+    versions = {(r.get("config_hash"), r.get("feature_version")) for r in rows if r.get("config_hash")}
+    if len(versions) > 1:  # trials evaluated with different configs: their numbers are not comparable
+        print(f"sweep results: {md_path} (no comparison figure: the trials used {len(versions)} different "
+              "evaluation configs, see the config_hash column)")
+        return paths
     if keys:
         paths.update(sweep_figure(rows, keys[0], FEATURES, out / "sweep"))
     print(f"sweep results: {md_path}")
