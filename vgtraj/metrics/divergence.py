@@ -29,13 +29,14 @@ from scipy.stats import ks_2samp, wasserstein_distance
 
 from vgtraj.errors import InputError
 from vgtraj.metrics.scene_stats import EXTRA_FEATURES, FEATURE_VERSION, FEATURES, SceneStats
+from vgtraj.presets import preset_dir, preset_file
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "conf" / "eval" / "default.yaml"
+DEFAULT_CONFIG = preset_dir("eval") / "default.yaml"
 
 
 def load_config(path: str | Path | None = None) -> dict:
     """The evaluation config (bins per feature); every feature of FEATURES must have bins."""
-    path = Path(path or DEFAULT_CONFIG)
+    path = preset_file("eval", path) if path else DEFAULT_CONFIG  # a name (``default``) or a YAML path
     try:
         config = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as exc:

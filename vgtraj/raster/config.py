@@ -1,4 +1,5 @@
-"""RasterConfig: every choice that shapes a BEV clip, loaded from a YAML preset in ``conf/raster/``.
+"""RasterConfig: every choice that shapes a BEV clip, loaded from a YAML preset in ``conf/raster/``
+(shipped with the package, see ``vgtraj.presets``).
 
 The frame is ego-centred and ego-up: ``height`` rows along the ego heading, ``width`` columns across.
 Either give ``height``/``width`` explicitly, or a metric window (``window_along_m``/``window_across_m``)
@@ -15,8 +16,7 @@ from pathlib import Path
 import yaml
 
 from vgtraj.errors import InputError, VgtrajError
-
-PRESET_DIR = Path(__file__).resolve().parents[2] / "conf" / "raster"
+from vgtraj.presets import preset_file
 
 DEFAULT_PALETTE = {
     "background": [255, 255, 255],
@@ -113,13 +113,7 @@ def load_raster_config(name_or_path: str | Path | None = "paper", **overrides) -
     """A preset name (``paper``, ``scale_3`` ...) or a YAML path -> RasterConfig; ``overrides`` win."""
     if isinstance(name_or_path, RasterConfig):
         return dataclasses.replace(name_or_path, **overrides) if overrides else name_or_path
-    name_or_path = "paper" if name_or_path is None else str(name_or_path)
-    path = Path(name_or_path)
-    if not path.suffix and not path.exists():
-        path = PRESET_DIR / f"{name_or_path}.yaml"
-    if not path.is_file():
-        names = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
-        raise InputError(name_or_path, f"no such raster config (presets: {', '.join(names)})")
+    path = preset_file("raster", "paper" if name_or_path is None else name_or_path)
     try:
         data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:

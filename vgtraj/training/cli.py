@@ -121,6 +121,9 @@ def run_train(argv: list[str]) -> int:
     # argv comes from `vgtraj train ...` (sys.argv stays whole so DDP can relaunch the same command)
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter")
     quiet_known_warnings()
+    from vgtraj.presets import config_args
+
+    argv = config_args(argv, "train")  # --config NAME: a preset shipped with the package
     cli = TrainCLI(VideoGAN, ShardDataModule, run=False, args=argv, seed_everything_default=0,
                    save_config_kwargs={"overwrite": True}, trainer_defaults={"default_root_dir": "runs/train"},
                    parser_kwargs={"prog": "vgtraj train", "description": TRAIN_HELP})
@@ -154,10 +157,11 @@ def model_from_preset(path: str, args):
     import yaml
 
     from vgtraj.errors import InputError
+    from vgtraj.presets import preset_file
     from vgtraj.training.module import VideoGAN
 
     try:
-        with open(path) as f:
+        with open(preset_file("train", path)) as f:
             cfg = yaml.safe_load(f) or {}
     except (OSError, yaml.YAMLError) as exc:
         raise InputError(path, f"cannot read preset: {exc}") from None
