@@ -117,3 +117,14 @@ def test_signal_coloured_specks_removed_by_opening_give_no_light():
     frames[2, 10, 5] = (40, 200, 40)
     counts = extract_clip(Clip("specks", frames, {})).counts()
     assert counts["light"] == 0 and counts["ego"] == 0
+
+
+def test_a_box_cut_to_a_thin_strip_by_a_side_edge_survives_the_opening():
+    # a car 2 m wide whose centre is 6.2 m to the left: one column of it is inside the 10.8-m window
+    car = Box("c", np.array([3.0]), np.array([6.2]), np.array([0.0]), 4.5, 2.0, (60, 90, 220))
+    frames = render([car], [], 1).frames
+    assert (frames[0, :, :2] != 255).any(2).sum(0).tolist() == [22, 0]
+    det = detect_clip(frames)
+    rows = [r for r in range(len(det["frame"])) if det["category"][r] != EGO]
+    assert len(rows) == 1 and det["touches_border"][rows[0]]
+    assert det["x"][rows[0]] == pytest.approx(3.0, abs=0.3) and det["y"][rows[0]] > 5.0

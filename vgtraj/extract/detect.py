@@ -164,12 +164,17 @@ def _open(mask: np.ndarray, px: int) -> np.ndarray:
     """Opening with a px-square kernel; anchors chosen so even kernels do not shift the mask.
 
     (``cv2.morphologyEx`` uses one anchor for both steps, which moves a 2x2 opening by a pixel.)
+    The left and right edges are extended by replication first: an object cut by a side edge down to a
+    strip narrower than the kernel continues outside the frame, so it is kept (the tall image's frames
+    are separated by white rows, so top and bottom edges are not extended).
     """
     m = mask.astype(np.uint8)
     if px > 1:
+        pad = px - 1
+        m = cv2.copyMakeBorder(m, 0, 0, pad, pad, cv2.BORDER_REPLICATE)
         k = np.ones((px, px), np.uint8)
-        m = cv2.dilate(cv2.erode(m, k, anchor=(0, 0)), k, anchor=(px - 1, px - 1))
-    return m
+        m = cv2.dilate(cv2.erode(m, k, anchor=(0, 0)), k, anchor=(px - 1, px - 1))[:, pad:-pad]
+    return np.ascontiguousarray(m)
 
 
 def _fill_lights(rgb, cls, boxes, hp: int, h: int, config) -> tuple[np.ndarray, np.ndarray]:
