@@ -250,3 +250,30 @@ def test_info_into_a_closed_pipe_is_quiet(tmp_path):
     finally:
         os.close(write_end)
     assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+
+
+def test_frames_are_paletted_pngs_any_decoder_reads_losslessly():
+    import io
+
+    import cv2
+    from PIL import Image
+
+    from vgtraj.shards.codec import encode_frames
+
+    sc = make_scene(seconds=3.0, turn_deg=40, others=[(6.0, 0.0, 0.0, 4.0, 2.0)], lights=[(4.0, -3.0, 3)])
+    clip = SceneRenderer(sc, CFG).render(0, 20, seed=5)
+    assert clip.indexed is not None  # the renderer hands its labels to the writer
+    ext, from_labels = encode_frames(clip.frames, clip.indexed)
+    _, from_rgb = encode_frames(clip.frames)  # colours searched in the RGB frames (generated clips)
+    for data in (from_labels, from_rgb):
+        with Image.open(io.BytesIO(data)) as im:
+            assert ext == "frames.png" and im.format == "PNG" and im.mode == "P"
+            via_pil = np.asarray(im.convert("RGB"))
+        via_cv2 = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+        np.testing.assert_array_equal(via_pil.reshape(clip.frames.shape), clip.frames)
+        np.testing.assert_array_equal(via_cv2.reshape(clip.frames.shape), clip.frames)
+    # more than 256 colours: an RGB PNG, still lossless
+    noise = np.random.default_rng(0).integers(0, 256, (3, 16, 16, 3), dtype=np.uint8)
+    _, data = encode_frames(noise)
+    with Image.open(io.BytesIO(data)) as im:
+        assert im.mode == "RGB" and (np.asarray(im).reshape(noise.shape) == noise).all()
