@@ -80,6 +80,8 @@ def test_eval_writes_metrics_plots_report_and_an_offline_wandb_run(shards, tmp_p
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == 3 and html.count("data:image/gif;base64,") == 2
     assert metrics["config_hash"] and metrics["feature_version"] >= 2
+    gen_s = metrics["structure"]["generated"]
+    assert gen_s["ego_present"] > 0.95 and gen_s["agents_per_frame"] > 0.5 and 0.5 < gen_s["diversity"] < 2
     ladder = metrics["ladder"]
     assert ladder["held_out_clips"] == 6 and ladder["reference_clips"] == 6
     rungs = ladder["rungs"]
@@ -104,6 +106,9 @@ def test_noise_clips_score_far_above_the_real_floor(shards):
     assert f["jsd"] > 0.5 and f["above_floor"] is True
     assert metrics["mean_jsd"] > 3 * metrics["mean_jsd_floor"]
     assert metrics["counts"]["generated_clips"] == 4
+    real_s, noise_s = metrics["structure"]["real"], metrics["structure"]["generated"]
+    assert real_s["ego_present"] > 0.95 and noise_s["ego_present"] == 0
+    assert noise_s["lane_share"] < 0.02 and noise_s["diversity"] > 2  # noise: no lanes, far too varied
 
 
 def test_missing_and_corrupt_inputs_are_one_line_errors(shards, tmp_path, capsys, monkeypatch):

@@ -94,6 +94,7 @@ def test_cut_boxes_are_scored_against_their_visible_part(cut_scene):
     assert s["precision"] == 1.0 and s["recall"] == 1.0 and s["pos_rmse_m"] < 0.1
     assert 0 < s["scored_fraction"] < 1  # the last frames of the leaving car are under 25 % visible
     assert s["dont_care"]["below_min_visible"] == s["boxes_in_frame"] - s["gt_objects"]
+    assert s["below_min_visible"]["gt_objects"] == s["dont_care"]["below_min_visible"] > 0
     # the cut car's relative speed is its own (3 m/s forward), not its visible part's (slower)
     leave = (result.tracks["category"] == "agent") & (result.tracks["y"] > 1) & (result.tracks["x"] > 8)
     assert np.nanmedian(result.tracks["rel_vx"][leave]) == pytest.approx(3.0, abs=0.3)

@@ -59,7 +59,6 @@ class SceneStatsEval(L.Callback):
         seed: base seed of the generated clips (the same clips at every evaluation, so curves are smooth).
         save_dir: where figures go (default ``<default_root_dir>/eval``).
         at_end: also evaluate when training ends (unless the last iteration was just evaluated).
-        structure_clips: real clips kept for the structural reference (cropped to the samples' length).
     """
 
     def __init__(
@@ -73,13 +72,11 @@ class SceneStatsEval(L.Callback):
         seed: int = 777,
         save_dir: str | None = None,
         at_end: bool = True,
-        structure_clips: int = 32,
     ):
         self.real, self.every, self.num_clips, self.seconds = real, every, num_clips, seconds
         self.max_real_clips, self.config_path = max_real_clips, config
-        self.seed, self.save_dir, self.at_end, self.structure_clips = seed, save_dir, at_end, structure_clips
+        self.seed, self.save_dir, self.at_end = seed, save_dir, at_end
         self._real = None
-        self._real_frames: list = []
         self._real_structure: dict | None = None
         self._last_step = -1
 
@@ -104,7 +101,7 @@ class SceneStatsEval(L.Callback):
         if self._real is None:
             from itertools import islice
 
-            from vgtraj.metrics.evaluate import side_from_clips
+            from vgtraj.metrics.evaluate import side_from_clips, side_structure
             from vgtraj.shards import iter_clips
 
             specs = self.real or getattr(trainer.datamodule, "shard_paths", None)
@@ -113,34 +110,11 @@ class SceneStatsEval(L.Callback):
                     "SceneStatsEval needs real= shards (the data module exposes no shard_paths)"
                 )
             specs = [specs] if isinstance(specs, str) else list(specs)
-            kept = self._real_frames
-
-            def keep(clips):  # the first few clips' frames also serve the structural reference
-                from vgtraj.shards import Clip
-
-                for clip in clips:
-                    if len(kept) < self.structure_clips:
-                        n = max(1, round(self.seconds * float(clip.meta.get("fps") or 10.0)))
-                        kept.append(Clip(clip.key, clip.frames[:n].copy(), clip.meta))
-                    yield clip
-
             clips = islice(iter_clips(specs), self.max_real_clips)
-            self._real = side_from_clips(keep(clips), "real", params, [str(s) for s in specs], 0, progress=False)
+            self._real = side_from_clips(clips, "real", params, [str(s) for s in specs], 0, progress=False)
+            self._real_structure = side_structure(self._real)
+            self._real.structure_frames = []  # measured once; the frames need not stay in memory
         return self._real
-
-    def structure(self, clips) -> tuple[dict, dict | None]:
-        """Structural read of the generated clips, and of the real ones (cropped to the same length)."""
-        import numpy as np
-
-        from vgtraj.metrics.structure import structural_stats
-
-        t = clips[0].num_frames
-        if self._real_structure is None:
-            real = [c.frames[:t] for c in self._real_frames if c.num_frames >= t]
-            if real:
-                self._real_structure = structural_stats(np.stack(real), self._real_frames[0].meta)
-        gen = structural_stats(np.stack([c.frames for c in clips]), clips[0].meta, reference=self._real_structure)
-        return gen, self._real_structure
 
     def generated_clips(self, pl_module) -> list:
         """``num_clips`` G_ema clips as Clip objects with the data's raster meta (for the extraction)."""
@@ -182,11 +156,9 @@ class SceneStatsEval(L.Callback):
         config = load_config(self.config_path)
         params = StatsParams.from_config(config)
         real = self._real_side(trainer, params)
-        clips = self.generated_clips(pl_module)
-        structure, real_structure = self.structure(clips)
-        gen = side_from_clips(clips, "generated", params, ["G_ema"], 0, progress=False)
-        result, pdfs = score(real, gen, config)
-        result["structure"] = {"generated": structure, "real": real_structure}
+        gen = side_from_clips(self.generated_clips(pl_module), "generated", params, ["G_ema"], 0, progress=False)
+        result, pdfs = score(real, gen, config, self._real_structure)
+        structure, real_structure = result["structure"]["generated"], result["structure"]["real"]
         step = trainer.global_step
         out = Path(self.save_dir or Path(trainer.default_root_dir) / "eval") / f"iter-{step:07d}"
         figures = eval_figures(pdfs, config, result, out)

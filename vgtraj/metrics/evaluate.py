@@ -35,6 +35,7 @@ class Side:
     previews: list = field(default_factory=list)  # a few Clip objects for the GIF
     skipped: int = 0
     num_clips: int = 0
+    structure_frames: list = field(default_factory=list)  # frames of the first clips, for structural_stats
 
 
 def concat_columns(tables: list[dict]) -> dict[str, np.ndarray]:
@@ -45,8 +46,13 @@ def concat_columns(tables: list[dict]) -> dict[str, np.ndarray]:
     return {k: np.concatenate([np.asarray(t[k]) for t in tables]) for k in keys}
 
 
-def extract_clips(clips, label: str, num_previews: int = 8, progress: bool = True):
-    """Run the extraction on every clip: (tracks, lights, frames per clip, preview clips, skipped)."""
+STRUCTURE_CLIPS = 32
+
+
+def extract_clips(clips, label: str, num_previews: int = 8, progress: bool = True, kept: list | None = None):
+    """Run the extraction on every clip: (tracks, lights, frames per clip, preview clips, skipped).
+
+    ``kept`` (a list) receives (frames, meta) of the first ``STRUCTURE_CLIPS`` usable clips."""
     from vgtraj.extract import extract_clip
     from vgtraj.shards import Clip
 
@@ -67,6 +73,8 @@ def extract_clips(clips, label: str, num_previews: int = 8, progress: bool = Tru
         tracks.append(result.tracks)
         lights.append(result.lights)
         frames[clip.key] = clip.num_frames
+        if kept is not None and len(kept) < STRUCTURE_CLIPS:
+            kept.append((clip.frames, clip.meta))
         if len(previews) < num_previews:
             previews.append(clip)
     return concat_columns(tracks), concat_columns(lights), frames, previews, skipped
@@ -92,11 +100,23 @@ def side_from_clips(
     clips, label: str, params: StatsParams, sources: list[str], num_previews: int = 8, progress: bool = True
 ) -> Side:
     """Extract every clip and reduce the tracks to statistics; at least one clip must be usable."""
-    tracks, lights, frames, previews, skipped = extract_clips(clips, label, num_previews, progress)
+    kept: list = []
+    tracks, lights, frames, previews, skipped = extract_clips(clips, label, num_previews, progress, kept)
     if not frames:
         raise VgtrajError(f"no {label} clip could be evaluated in {', '.join(sources)} ({skipped} skipped)")
     stats = compute_stats(tracks, lights, frames, params)
-    return Side(label, stats, list(sources), previews, skipped, len(frames))
+    return Side(label, stats, list(sources), previews, skipped, len(frames), kept)
+
+
+def side_structure(side: Side, reference: dict | None = None) -> dict | None:
+    """``structural_stats`` of a side's first clips (cropped to their shortest), or None without frames."""
+    from vgtraj.metrics.structure import structural_stats
+
+    if not side.structure_frames:
+        return None
+    t = min(len(f) for f, _ in side.structure_frames)
+    return structural_stats(np.stack([f[:t] for f, _ in side.structure_frames]), side.structure_frames[0][1],
+                            reference=reference)
 
 
 def generate_clips(ckpt: str, num: int, seconds: float | None, seed: int, out_dir: Path) -> list[str]:
@@ -153,8 +173,10 @@ def wandb_payload(result: dict, pdfs: dict, figures: dict, prefix: str = "eval")
     return {k: v for k, v in payload.items() if v is not None}
 
 
-def score(real: Side, gen: Side, config: dict) -> tuple[dict, dict]:
-    """Divergences plus safety and permanence of both sides; also returns the binned PDFs."""
+def score(real: Side, gen: Side, config: dict, real_structure: dict | None = None) -> tuple[dict, dict]:
+    """Divergences, safety, permanence and structure of both sides; also returns the binned PDFs.
+
+    ``real_structure``: the real side's ``side_structure`` when already known (the training callback)."""
     result = compare(real.stats, gen.stats, config)
     result["safety"] = {"real": real.stats.safety, "generated": gen.stats.safety}
     result["permanence"] = {"real": real.stats.permanence, "generated": gen.stats.permanence}
@@ -166,6 +188,8 @@ def score(real: Side, gen: Side, config: dict) -> tuple[dict, dict]:
         "real_skipped": real.skipped,
         "generated_skipped": gen.skipped,
     }
+    real_structure = real_structure or side_structure(real)
+    result["structure"] = {"real": real_structure, "generated": side_structure(gen, real_structure)}
     pdfs = {"real": binned_pdfs(real.stats, config), "generated": binned_pdfs(gen.stats, config)}
     return result, pdfs
 
@@ -232,6 +256,9 @@ def evaluate(
     result["wandb"] = _log_run(result, pdfs, figures, out, wandb_mode, wandb_group, wandb_run)
     atomic_write(out / "metrics.json", json.dumps(result, indent=1, default=str))
     extra = {"Safety": result["safety"], "Object permanence": result["permanence"]}
+    if any(result["structure"].values()):
+        extra = {"Structure (first clips of each side; diversity relative to real)":
+                 {k: v for k, v in result["structure"].items() if v}, **extra}
     write_report(
         out / "report.html",
         title=title or f"vgtraj eval: {', '.join(gen_side.sources)[:120]}",

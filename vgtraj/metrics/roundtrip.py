@@ -7,7 +7,9 @@ should report (the detector only sees the visible pixels). Every non-ego road us
 pedestrian, cyclist) with visibility >= ``min_visible`` (default 0.25) is scored, in three buckets:
 ``full`` (>= 0.999), ``ge_50`` ([0.5, 0.999)) and ``lt_50`` ([min_visible, 0.5)). Don't-care (neither
 hit nor miss; a detection matched to one is ignored): type "other", and boxes below ``min_visible``.
-Every other detection is a false positive. ``scored_fraction`` = scored boxes / non-ego boxes at
+Every other detection is a false positive. ``below_min_visible`` reports how many of the unscored
+slivers are found anyway (recall, position error), since the statistics use every detection.
+``scored_fraction`` = scored boxes / non-ego boxes at
 least partly in the frame.
 
 One matcher for every figure: per frame, Hungarian assignment of ground-truth visible centres to
@@ -106,6 +108,7 @@ class RoundTrip:
         self.all = _Tally()
         self.by_class = {c: _Tally() for c in CLASSES}
         self.by_bucket = {b: _Tally() for b in BUCKETS}
+        self.below_min = _Tally()  # boxes under min_visible: not scored, but how many are found is reported
         self.ego = _Tally()
         self.clips = self.frames = 0
         self.in_frame = 0  # non-ego boxes at least partly in the frame
@@ -136,6 +139,7 @@ class RoundTrip:
         self.dont_care["below_min_visible"] += int(np.count_nonzero(
             non_ego & (gt["cls"] != "other") & (gt["visible"] > 0) & (gt["visible"] < self.min_visible)))
         scored = non_ego & (gt["cls"] != "other") & (gt["visible"] >= self.min_visible)
+        sliver = non_ego & (gt["cls"] != "other") & (gt["visible"] > 0) & ~scored
         for i in np.flatnonzero(scored):
             for tally in self._tallies(gt["cls"][i], gt["bucket"][i]):
                 tally.tracks.add((clip.key, int(gt["id"][i])))
@@ -148,7 +152,11 @@ class RoundTrip:
             g_obj, d_obj = g[non_ego[g]], d[is_obj[d]]
             pairs, unmatched = self._match(gt, g_obj, det, d_obj, last_match)
             matched_gt = set()
+            self.below_min.gt += int(np.count_nonzero(sliver[g_obj]))
             for gi, di in pairs:
+                if sliver[gi]:
+                    self.below_min.tp += 1
+                    _errors(self.below_min, gt, gi, det, di)
                 if not scored[gi]:
                     continue  # don't-care: the detection is neither a hit nor a false positive
                 matched_gt.add(gi)
@@ -271,6 +279,9 @@ class RoundTrip:
         out["dont_care"] = dict(self.dont_care)
         out["min_visible"] = self.min_visible
         out["by_visibility"] = {b: t.figures() for b, t in self.by_bucket.items()}
+        below = self.below_min.figures()  # not scored: recall and errors only (a false positive has no bucket)
+        out["below_min_visible"] = {k: below[k] for k in ("gt_objects", "tp", "recall", "pos_rmse_m",
+                                                          "speed_rmse_mps", "rel_vx_rmse_mps")}
         out["by_type"] = {c: t.figures() for c, t in self.by_class.items()}
         out["by_type"]["ego"] = self.ego.figures()
         out["light_state_acc"] = (self.light_correct / self.light_hits) if self.light_hits else None
