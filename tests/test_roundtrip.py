@@ -162,5 +162,5 @@ def test_targets_on_real_scenes(real_data):
     for bucket in ("full", "ge_50", "lt_50"):
         b = s["by_visibility"][bucket]
         assert b["gt_objects"] > 50 and b["recall"] >= 0.95 and b["pos_rmse_m"] <= 0.2, bucket
-    assert s["by_type"]["vehicle"]["speed_rmse_mps"] <= 1.0
+    assert s["by_type"]["vehicle"]["speed_rmse_mps"] <= 0.7 and s["rel_vx_rmse_mps"] <= 1.0
     assert set(s["by_type"]) == {"vehicle", "pedestrian", "cyclist", "ego"}

@@ -35,19 +35,42 @@ class ExtractResult:
 
 
 def cut_aware_dynamics(det: dict, ids: np.ndarray, dt: float, config: DynamicsConfig) -> dict:
-    """Relative dynamics where boxes cut by the border are differentiated at their anchor point.
+    """Relative dynamics where boxes cut by the border do not slide.
 
-    The centre of a cut box's visible part slides as the box enters or leaves; its far edge
-    (``anchor_x/anchor_y`` of the detector) moves with the box. Each run of a track cut on the same
-    sides is one series of anchor positions; runs of at least 3 frames give the dynamics of their rows.
-    Shorter runs keep the estimate from the track's uncut rows (or, without 3 of them, from all rows).
+    The centre of a cut box's visible part slides as the box enters or leaves; its far edge (the
+    detector's ``anchor_x/anchor_y``) moves with the box. Where the track is also seen uncut, its
+    extent along the cut axis is known (median over those rows), so each row cut on one side of an
+    axis gets its whole box's centre back (anchor + half the extent) and the track is differentiated as
+    one series. A track never seen uncut is differentiated per run of rows cut the same way, at the
+    anchor (runs of >= 3 frames); what is left keeps the estimate from all rows.
     """
-    reliable = det["cut_sides"] == 0  # cut light discs were re-centred by the detector: cut_sides 0
-    dyn = relative_dynamics(det["frame"], ids, det["x"], det["y"], dt, config, reliable=reliable)
-    cut = np.flatnonzero(~reliable)
+    cut_sides = det["cut_sides"]
+    x, y = det["x"].astype(np.float64).copy(), det["y"].astype(np.float64).copy()
+    reliable = cut_sides == 0  # cut light discs were re-centred by the detector: cut_sides 0
+    c, s = np.abs(np.cos(det["heading"])), np.abs(np.sin(det["heading"]))
+    ext_x, ext_y = det["length"] * c + det["width"] * s, det["length"] * s + det["width"] * c
+    never_whole = np.zeros(len(ids), bool)
+    for tid in np.unique(ids[~reliable]):
+        rows = ids == tid
+        whole = rows & reliable
+        cut_rows = np.flatnonzero(rows & ~reliable)
+        if not whole.any():
+            never_whole[cut_rows] = True
+            continue
+        ex, ey = float(np.median(ext_x[whole])), float(np.median(ext_y[whole]))
+        side = cut_sides[cut_rows]
+        top, bottom, left, right = (side & 1) > 0, (side & 2) > 0, (side & 4) > 0, (side & 8) > 0
+        ok = ~(top & bottom) & ~(left & right)  # cut on both sides of an axis: its centre is unknown
+        x[cut_rows] = np.where(top & ~bottom, det["anchor_x"][cut_rows] + ex / 2,
+                               np.where(bottom & ~top, det["anchor_x"][cut_rows] - ex / 2, x[cut_rows]))
+        y[cut_rows] = np.where(left & ~right, det["anchor_y"][cut_rows] + ey / 2,  # column 0 is +y (left)
+                               np.where(right & ~left, det["anchor_y"][cut_rows] - ey / 2, y[cut_rows]))
+        reliable[cut_rows[ok]] = True
+    dyn = relative_dynamics(det["frame"], ids, x, y, dt, config, reliable=reliable)
+    cut = np.flatnonzero(never_whole)
     if not cut.size:
         return dyn
-    segment = ids[cut].astype(np.int64) * 16 + det["cut_sides"][cut]
+    segment = ids[cut].astype(np.int64) * 16 + cut_sides[cut]
     seg_dyn = relative_dynamics(det["frame"][cut], segment, det["anchor_x"][cut], det["anchor_y"][cut], dt,
                                 config)
     _, inverse, counts = np.unique(segment, return_inverse=True, return_counts=True)
