@@ -1,17 +1,27 @@
 """ScenarioNet pickles: the restricted unpickler, the dict -> Scenario mapping, database folders."""
 
 import collections
+import importlib.util
 import os
 import pickle
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from vgtraj.errors import InputError
 from vgtraj.scenario import AgentType, LightState, ScenarioError
-from vgtraj.sources import iter_scenarios, read_scenarionet, safe_load_pickle, scenario_from_scenarionet_dict
+from vgtraj.sources import (
+    iter_scenarios,
+    read_scenarionet,
+    safe_load_pickle,
+    safe_pickle,
+    scenario_from_scenarionet_dict,
+)
 from vgtraj.sources.scenarionet import scenario_to_scenarionet_dict
 from vgtraj.sources.womd import synthetic_scenario
+
+DATA = Path(__file__).parent / "data"
 
 
 def scene_dict(frames=5):
@@ -62,6 +72,66 @@ def test_pickle_protocols_load(tmp_path, protocol):
     path.write_bytes(pickle.dumps(d, protocol=protocol))
     s = read_scenarionet(path)
     assert s.num_agents == 3 and s.meta["file"] == str(path)
+
+
+def _reference_object():
+    spec = importlib.util.spec_from_file_location("numpy1_reference", DATA / "numpy1_reference.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.reference_object()
+
+
+def assert_same(got, want, where="root"):
+    """Same types, keys, order, values, dtypes, shapes and memory layout all the way down."""
+    assert type(got) is type(want), (where, type(got), type(want))
+    if isinstance(want, np.ndarray):
+        assert (got.dtype, got.shape) == (want.dtype, want.shape), where
+        fortran = want.flags.f_contiguous and not want.flags.c_contiguous  # numpy pickles these column-major
+        assert got.flags.f_contiguous if fortran else got.flags.c_contiguous, where
+        assert got.flags.writeable and got.flags.owndata, where
+        if want.dtype in (np.longdouble, np.clongdouble):  # 80-bit values padded with arbitrary bytes
+            assert np.array_equal(got, want), where
+        else:
+            assert got.tobytes(order="A") == want.tobytes(order="A"), where
+    elif isinstance(want, np.generic):
+        assert got.dtype == want.dtype and got.tobytes() == want.tobytes(), where
+    elif isinstance(want, dict):
+        assert list(got) == list(want), where
+        assert getattr(got, "default_factory", None) is getattr(want, "default_factory", None), where
+        for key in want:
+            assert_same(got[key], want[key], f"{where}/{key}")
+    elif isinstance(want, (list, tuple)):
+        assert len(got) == len(want), where
+        for i, (a, b) in enumerate(zip(got, want)):
+            assert_same(a, b, f"{where}[{i}]")
+    else:
+        assert got == want, (where, got, want)
+
+
+@pytest.mark.parametrize("engine", ["auto", "python"])
+@pytest.mark.parametrize("protocol", [2, 4, 5])
+def test_numpy1_pickles_load_exactly(engine, protocol):
+    """Files written by numpy 1.26 (numpy.core names; see tests/data/numpy1_reference.py)."""
+    got = safe_pickle.load(DATA / f"numpy1-proto{protocol}.pickle", engine=engine)
+    assert_same(got, _reference_object())
+
+
+@pytest.mark.parametrize("engine", ["auto", "python"])
+@pytest.mark.parametrize("protocol", [2, 3, 4, 5])
+def test_numpy2_pickles_load_exactly(tmp_path, engine, protocol):
+    """The installed numpy's own pickles (numpy._core names on numpy 2) of every admitted kind."""
+    want = _reference_object()
+    path = tmp_path / "ref.pkl"
+    path.write_bytes(pickle.dumps(want, protocol=protocol))
+    assert_same(safe_pickle.load(path, engine=engine), want)
+
+
+def test_real_scenes_load_exactly_as_numpy_loads_them(real_data):
+    for path in sorted(real_data.glob("*.pkl")):
+        with open(path, "rb") as f:
+            want = pickle.load(f)  # the shared scenes are known files: the plain unpickler is the reference
+        for engine in ("auto", "python"):
+            assert_same(safe_pickle.load(path, engine=engine), want, path.name)
 
 
 class _Hostile:

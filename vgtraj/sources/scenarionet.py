@@ -1,78 +1,30 @@
-"""ScenarioNet scenario pickles -> Scenario, through an unpickler that cannot run code.
+"""ScenarioNet scenario pickles -> Scenario, loaded by :mod:`vgtraj.sources.safe_pickle`.
 
-A pickle names the callables that rebuild its objects; a hostile one names ``os.system``. The
-unpickler below resolves only numpy's array/scalar reconstruction and builtin containers, so anything
-else is refused when its name is read, before it could be called.
+A pickle can run code and can make numpy trust forged state; ``safe_pickle`` admits a short list of
+names, each bound to a constructor of its own that validates before it builds, so a hostile file is
+reported as an InputError (what is admitted and why it is safe: that module's docstring). The
+mapping below then bounds what a scene may make us allocate by the size of its file.
 """
 
 from __future__ import annotations
 
-import importlib
 import os
-import pickle
 from pathlib import Path
 
 import numpy as np
 
 from vgtraj.errors import InputError
 from vgtraj.scenario import AgentType, Scenario, ScenarioError
+from vgtraj.sources import safe_pickle
 from vgtraj.sources.womd import NOT_OBSERVED, light_states, median_dt, raw_codes, sort_key
 from vgtraj.sources.womd_schema import SIGNAL_STATES
 
 INDEX_FILES = {"dataset_summary.pkl", "dataset_mapping.pkl"}  # database indices, not scenes
 
-_NUMPY_GLOBALS = {  # (module suffix after numpy._core / numpy.core, name)
-    ("multiarray", "_reconstruct"), ("multiarray", "scalar"), ("numeric", "_frombuffer"),
-}
-_BUILTINS = {"dict", "list", "tuple", "set", "frozenset", "int", "float", "complex", "str", "bytes",
-             "bytearray", "bool"}
-_OTHER = {("numpy", "ndarray"): np.ndarray, ("numpy", "dtype"): np.dtype}
-
-
-def _numpy_core(submodule: str):
-    try:
-        return importlib.import_module(f"numpy._core.{submodule}")
-    except ImportError:  # numpy < 2
-        return importlib.import_module(f"numpy.core.{submodule}")
-
-
-class RestrictedUnpickler(pickle.Unpickler):
-    """Admits numpy arrays, dtypes and scalars plus builtin containers; refuses every other global."""
-
-    def __init__(self, stream, path):
-        super().__init__(stream)
-        self.path = path
-
-    def find_class(self, module, name):
-        if (module, name) in _OTHER:
-            return _OTHER[module, name]
-        if module in ("builtins", "__builtin__") and name in _BUILTINS:
-            return getattr(__import__("builtins"), name)
-        if module == "collections" and name in ("OrderedDict", "defaultdict"):
-            return getattr(__import__("collections"), name)
-        if module == "_codecs" and name == "encode":  # how protocol-2 pickles carry bytes
-            return __import__("codecs").encode
-        for prefix in ("numpy._core.", "numpy.core."):
-            if module.startswith(prefix) and (module[len(prefix):], name) in _NUMPY_GLOBALS:
-                return getattr(_numpy_core(module[len(prefix):]), name)
-        raise InputError(self.path, f"refused to unpickle global {module}.{name}: scenario pickles may hold only "
-                         "builtins and numpy arrays, so this file is corrupt or hostile (nothing was run)")
-
-    def persistent_load(self, pid):
-        raise InputError(self.path, "refused a persistent id: not a ScenarioNet scenario pickle")
-
 
 def safe_load_pickle(path: str | os.PathLike):
-    """Load a pickle with :class:`RestrictedUnpickler`; any failure is an InputError naming the file."""
-    try:
-        with open(path, "rb") as stream:
-            return RestrictedUnpickler(stream, os.fspath(path)).load()
-    except InputError:
-        raise
-    except OSError as exc:
-        raise InputError(path, f"cannot read: {exc.strerror or exc}") from None
-    except Exception as exc:  # truncated/garbled pickles raise many types
-        raise InputError(path, f"not a readable pickle ({type(exc).__name__}: {exc})") from None
+    """Load a pickle with the validating unpickler; any failure is an InputError naming the file."""
+    return safe_pickle.load(path)
 
 
 load_pickle = safe_load_pickle  # the name vgtraj.sources.sumo imports
@@ -82,11 +34,62 @@ AGENT_TYPE = {"VEHICLE": AgentType.VEHICLE, "PEDESTRIAN": AgentType.PEDESTRIAN, 
 SIGNAL_CODE = {name: code for code, name in SIGNAL_STATES.items()}
 
 
-def _column(state: dict, key: str, t: int, sid, path, agent) -> np.ndarray:
+class _Budget:
+    """How many array elements one scene may make us allocate, in proportion to its file's size.
+
+    A pickle can reference one array (or list) a million times for two bytes each; converting every
+    reference would multiply memory without bound. Real scenes use ~0.03 elements per file byte.
+    """
+
+    def __init__(self, path, limit: int | None):
+        self.path, self.limit, self.left = path, limit, limit
+
+    def charge(self, value, what: str, sid: str, count: int | None = None) -> None:
+        if self.limit is None:
+            return
+        self.left -= _element_count(value, self.path, what, sid) if count is None else count
+        if self.left < 0:
+            raise ScenarioError(self.path, f"needs more than {self.limit} array elements (at {what}), more data than "
+                                "the file holds: it references shared or hostile data", scenario_id=sid, field=what)
+
+
+def _element_count(value, path, what: str, sid: str) -> int:
+    """Elements ``np.asarray(value)`` would make, counted without making them (2 levels of lists at most)."""
+    if isinstance(value, np.ndarray):
+        return value.size
+    if not isinstance(value, (list, tuple)):
+        return 1
+    count, flat = 0, set()  # ids of inner lists already checked: shared references are checked once
+    for item in value:
+        if isinstance(item, np.ndarray):
+            count += item.size
+        elif isinstance(item, (list, tuple)):
+            if id(item) not in flat:
+                if any(isinstance(x, (list, tuple, np.ndarray)) for x in item):
+                    raise ScenarioError(path, f"{what} nests lists more than 2 deep", scenario_id=sid, field=what)
+                flat.add(id(item))
+            count += len(item)
+        else:
+            count += 1
+    return count
+
+
+def _text(value, path, what: str, sid: str = "") -> str:
+    """An id or type name as text: strings and numbers only (str() of a crafted container can be huge)."""
+    if isinstance(value, str):
+        return str(value)
+    if isinstance(value, (int, float, np.integer, np.floating)) or value is None:
+        return str(value)
+    raise ScenarioError(path, f"{what} is a {type(value).__name__}, not text", scenario_id=sid, field=what)
+
+
+def _column(state: dict, key: str, t: int, sid, path, agent, budget: _Budget) -> np.ndarray:
     try:
-        arr = np.asarray(state[key], np.float64)
+        value = state[key]
     except KeyError:
         raise ScenarioError(path, f"track {agent} has no state '{key}'", scenario_id=sid, field=key) from None
+    budget.charge(value, f"tracks.{agent}.state.{key}", sid)
+    arr = np.asarray(value, np.float64)
     if key == "position":
         arr = arr.reshape(arr.shape[0], -1) if arr.ndim else arr
         if arr.ndim != 2 or arr.shape[1] < 2:
@@ -101,53 +104,66 @@ def _column(state: dict, key: str, t: int, sid, path, agent) -> np.ndarray:
     return arr
 
 
-def scenario_from_scenarionet_dict(d: dict, path="<memory>") -> Scenario:
-    """Map a loaded ScenarioNet scenario dict onto the contract (validated)."""
+def scenario_from_scenarionet_dict(d: dict, path="<memory>", max_elements: int | None = None) -> Scenario:
+    """Map a loaded ScenarioNet scenario dict onto the contract (validated).
+
+    ``max_elements`` bounds the array elements the mapping may allocate (:func:`read_scenarionet` sets
+    it from the file's size); None for dicts made in memory.
+    """
     if not isinstance(d, dict) or "tracks" not in d or "metadata" not in d:
-        keys = sorted(map(str, d))[:8] if isinstance(d, dict) else type(d).__name__
+        keys = sorted(k for k in d if isinstance(k, str))[:8] if isinstance(d, dict) else type(d).__name__
         raise InputError(path, f"not a ScenarioNet scenario (expected keys tracks, metadata; found {keys})")
     meta = d["metadata"]
-    sid = str(meta.get("scenario_id") or meta.get("id") or d.get("id") or "")
-    dataset = str(meta.get("dataset", "unknown"))
+    sid = _text(meta.get("scenario_id") or meta.get("id") or d.get("id") or "", path, "metadata.scenario_id")
+    budget = _Budget(path, max_elements)
+    dataset = _text(meta.get("dataset", "unknown"), path, "metadata.dataset", sid)
     if "ts" not in meta:
         raise ScenarioError(path, "metadata has no 'ts' timestamps", scenario_id=sid, field="metadata.ts")
-    dt = median_dt(meta["ts"], path, None, sid)
-    t = int(np.asarray(meta["ts"]).size)
+    budget.charge(meta["ts"], "metadata.ts", sid)
+    ts = np.asarray(meta["ts"], np.float64)
+    dt = median_dt(ts, path, None, sid)
+    t = int(ts.size)
     tracks = d["tracks"]
-    ids = [str(k) for k in tracks]
+    ids = [_text(k, path, "tracks (an id)", sid) for k in tracks]
     n = len(ids)
+    budget.charge(None, "tracks", sid, count=6 * n * t)
     cols = {k: np.zeros((n, t), np.float32) for k in ("x", "y", "heading", "length", "width")}
     valid = np.zeros((n, t), bool)
     types = np.zeros(n, np.int8)
     for i, (key, track) in enumerate(tracks.items()):
         state = track["state"]
-        pos = _column(state, "position", t, sid, path, key)
+        pos = _column(state, "position", t, sid, path, key, budget)
         cols["x"][i], cols["y"][i] = pos[:, 0], pos[:, 1]
         for name in ("heading", "length", "width"):
-            cols[name][i] = _column(state, name, t, sid, path, key)
-        valid[i] = _column(state, "valid", t, sid, path, key) > 0
-        types[i] = AGENT_TYPE.get(str(track.get("type", "")), AgentType.OTHER)
-    sdc = str(meta.get("sdc_id"))
+            cols[name][i] = _column(state, name, t, sid, path, key, budget)
+        valid[i] = _column(state, "valid", t, sid, path, key, budget) > 0
+        types[i] = AGENT_TYPE.get(_text(track.get("type", ""), path, f"tracks.{key}.type", sid), AgentType.OTHER)
+    sdc = _text(meta.get("sdc_id"), path, "metadata.sdc_id", sid)
     ego = ids.index(sdc) if sdc in ids else None
     lanes, lane_types, lane_ids = [], [], []
     for key, feature in d.get("map_features", {}).items():
-        kind = str(feature.get("type", ""))
+        kind = _text(feature.get("type", ""), path, "map_features (a type)", sid)
         poly = feature.get("polyline")
         if not kind.startswith("LANE_") or poly is None or len(poly) == 0:
             continue
+        budget.charge(poly, f"map_features.{key}.polyline", sid)
         lanes.append(np.asarray(poly, np.float32).reshape(len(poly), -1)[:, :2])
         lane_types.append(kind)
-        lane_ids.append(str(key))
+        lane_ids.append(_text(key, path, "map_features (an id)", sid))
     lights = {}
     for key, dyn in d.get("dynamic_map_states", {}).items():
-        if str(dyn.get("type", "TRAFFIC_LIGHT")) != "TRAFFIC_LIGHT":
+        if _text(dyn.get("type", "TRAFFIC_LIGHT"), path, "dynamic_map_states (a type)", sid) != "TRAFFIC_LIGHT":
             continue
-        light_id = str(dyn.get("lane", key))
-        states = list(dyn.get("state", {}).get("object_state", []))[:t]
+        light_id = _text(dyn.get("lane", key), path, "dynamic_map_states (a lane id)", sid)
+        states = dyn.get("state", {}).get("object_state", [])
+        budget.charge(None, f"dynamic_map_states.{light_id}", sid, count=2 * t + 2)
         raw = np.full(t, NOT_OBSERVED, np.int16)
-        raw[: len(states)] = [NOT_OBSERVED if s is None else SIGNAL_CODE.get(str(s), 0) for s in states]
-        stop = np.asarray(dyn.get("stop_point", (np.nan, np.nan)), np.float64).reshape(-1)[:2]
-        lights[light_id] = (stop, raw)
+        codes = [NOT_OBSERVED if s is None else SIGNAL_CODE.get(s, 0) if isinstance(s, str) else 0
+                 for s in list(states[:t])]
+        raw[: len(codes)] = codes
+        stop = dyn.get("stop_point", (np.nan, np.nan))
+        budget.charge(stop, f"dynamic_map_states.{light_id}.stop_point", sid)
+        lights[light_id] = (np.asarray(stop, np.float64).reshape(-1)[:2], raw)
     light_ids = sorted(lights, key=sort_key)
     lights_raw = np.stack([lights[k][1] for k in light_ids]) if light_ids else np.zeros((0, t), np.int16)
     scenario = Scenario(
@@ -156,7 +172,8 @@ def scenario_from_scenarionet_dict(d: dict, path="<memory>") -> Scenario:
         valid=valid, ego=ego, lanes=lanes, lane_types=lane_types,
         lights_pos=np.array([lights[k][0] for k in light_ids], np.float32).reshape(-1, 2),
         lights_state=light_states(lights_raw), lights_raw=lights_raw,
-        meta={"file": os.fspath(path), "record": None, "dataset": dataset, "version": str(d.get("version", "")),
+        meta={"file": os.fspath(path), "record": None, "dataset": dataset,
+              "version": _text(d.get("version", ""), path, "version", sid),
               "lane_ids": lane_ids, "light_ids": light_ids,
               "current_time_index": int(meta.get("current_time_index", 0) or 0)},
         **cols,
@@ -184,11 +201,12 @@ def read_scenarionet(path: str | os.PathLike) -> Scenario:
         raise InputError(path, "is a ScenarioNet database index, not a scene: pass the scene pickles or their folder")
     d = safe_load_pickle(path)
     try:
-        return scenario_from_scenarionet_dict(d, path)
+        return scenario_from_scenarionet_dict(d, path, max_elements=os.path.getsize(path) + (1 << 20))
     except InputError:
         raise
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise InputError(path, f"malformed ScenarioNet scenario ({type(exc).__name__}: {exc})") from None
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
+        detail = str(exc) if len(str(exc)) <= 200 else str(exc)[:197] + "..."
+        raise InputError(path, f"malformed ScenarioNet scenario ({type(exc).__name__}: {detail})") from None
 
 
 
