@@ -4,7 +4,8 @@
   worker into a fresh folder): scene reading and planning, turn balancing, rendering, colouring, PNG and
   truth encoding, shard writing, manifest and data card. Frames counted are the clips written.
 * ``render_frames_per_s``: ``SceneRenderer.render`` over every natural window (scene loading not timed,
-  per-scene setup is), as before.
+  per-scene setup is). A rendered clip holds palette labels; its RGB frames are made only when asked
+  for (``Clip.frames``), which the build never does, so that lookup is not timed.
 * ``naive_frames_per_s``: :func:`naive_render`, the renderer one writes first with OpenCV (every lane,
   box and light drawn into a fresh image per frame), on the first clip of each scene.
 

@@ -11,7 +11,8 @@ Why it is fast (target >= 10k frames/s in one process at 96x54 on real scenes, e
   round joint at every vertex).
 * Agents and lights are transformed, culled and scan-converted for the whole clip at once with numpy
   (``vgtraj.raster.spans``) and written into one label image, which becomes RGB in a single palette
-  lookup. Geometry stays in floating point until the pixel-centre test, so a box creeping 0.1 px per
+  lookup (made only when the clip's RGB frames are asked for; the writer stores the labels as a
+  paletted PNG). Geometry stays in floating point until the pixel-centre test, so a box creeping 0.1 px per
   frame moves its edges when they cross pixel centres, never in jittering 1-px jumps; OpenCV's own
   fills were not used because they also paint every pixel an edge touches (~1 px too large, and the
   excess depends on the sub-pixel phase).
@@ -203,7 +204,10 @@ class SceneRenderer:
         radius = cfg.light_diameter_m / 2 * min(cfg.ppm_along, cfg.ppm_across)
         paint_spans(flat, disc_spans(lights["px_col"], lights["px_row"], radius, h, w), w,
                     frame_base[lights["frame"]], np.array([0, RED, YELLOW, GREEN], labels.dtype)[lights["state"]])
-        rgb = _apply_palette(labels, lut).reshape(t, h, w, 3)
+        if labels.dtype == np.uint8:  # RGB frames are made from these only if someone asks (Clip.frames)
+            rgb, indexed = None, (labels.reshape(t, h, w), lut)
+        else:
+            rgb, indexed = np.take(lut, labels, axis=0).reshape(t, h, w, 3), None
         ids = sc.agent_ids
         meta = {
             "clip_id": clip_id or f"{sc.id}_{start:05d}",
@@ -226,7 +230,6 @@ class SceneRenderer:
             "palette": {k: list(v) for k, v in cfg.palette.items()},
         }
         truth = self._truth(agents, lights) if with_truth else None
-        indexed = (labels, lut) if labels.dtype == np.uint8 else None  # the writer's paletted PNG, as is
         return Clip(key=_safe_key(meta["clip_id"]), frames=rgb, meta=meta, truth=truth, indexed=indexed)
 
     def _agents(self, frames: np.ndarray) -> dict:
@@ -404,14 +407,6 @@ def _shoelace(poly: np.ndarray, count: np.ndarray) -> np.ndarray:
     other = np.take_along_axis(poly, nxt[..., None], 1)
     cross = poly[..., 0] * other[..., 1] - other[..., 0] * poly[..., 1]
     return 0.5 * np.abs(np.where(slot < count[:, None], cross, 0.0).sum(1))
-
-
-def _apply_palette(labels: np.ndarray, lut: np.ndarray) -> np.ndarray:
-    """Tall label image [T*H, W] -> RGB [T*H, W, 3]. ``applyColorMap`` with a user table is a plain palette
-    lookup, ~3x faster than merge + LUT and ~10x faster than numpy fancy indexing."""
-    if labels.dtype != np.uint8:
-        return np.take(lut, labels, axis=0)
-    return cv2.applyColorMap(labels, lut[:256].reshape(256, 1, 3))
 
 
 def _safe_key(text: str) -> str:

@@ -28,21 +28,53 @@ import numpy as np
 @dataclass
 class Clip:
     key: str  # unique within a dataset; becomes the WebDataset __key__
-    frames: np.ndarray  # uint8 [T,H,W,3] RGB
+    frames: np.ndarray | None  # uint8 [T,H,W,3] RGB (None with ``indexed``: made on first access)
     meta: dict
     truth: dict[str, np.ndarray] | None = None
-    # the renderer's palette indices (labels [T*H, W] uint8, palette [K,3] uint8 with frames == palette[labels]):
-    # lets the writer store the paletted PNG without searching the frames for their colours; never stored
+    # the renderer's palette indices (labels [T,H,W] uint8, palette [K,3] uint8 with frames == palette[labels]):
+    # the writer stores them as the paletted PNG as they are, and the RGB frames are only made if asked for
+    # (a dataset build never needs them); never stored
     indexed: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     @property
     def num_frames(self) -> int:
-        return int(self.frames.shape[0])
+        return int(self._shape[0])
 
     @property
     def height(self) -> int:
-        return int(self.frames.shape[1])
+        return int(self._shape[1])
 
     @property
     def width(self) -> int:
-        return int(self.frames.shape[2])
+        return int(self._shape[2])
+
+    @property
+    def _shape(self) -> tuple[int, ...]:
+        rgb = self.__dict__.get("_frames")
+        return rgb.shape if rgb is not None or self.indexed is None else self.indexed[0].shape
+
+
+def _get_frames(clip: Clip) -> np.ndarray:
+    rgb = clip.__dict__.get("_frames")
+    if rgb is None and clip.indexed is not None:
+        rgb = clip.__dict__["_frames"] = palette_to_rgb(*clip.indexed)
+    return rgb
+
+
+def palette_to_rgb(labels: np.ndarray, palette: np.ndarray) -> np.ndarray:
+    """uint8 labels [...] -> palette[labels] [..., 3]. OpenCV's ``applyColorMap`` with a user table is a
+    plain lookup, ~10x faster than numpy fancy indexing."""
+    import cv2
+
+    lut = np.zeros((256, 1, 3), np.uint8)
+    lut[: min(256, len(palette)), 0] = np.asarray(palette, np.uint8)[:256]
+    flat = cv2.applyColorMap(np.ascontiguousarray(labels).reshape(-1, labels.shape[-1]), lut)
+    return flat.reshape(*labels.shape, 3)
+
+
+def _set_frames(clip: Clip, value) -> None:
+    clip.__dict__["_frames"] = value
+
+
+# set after @dataclass so the generated __init__, repr and eq go through it
+Clip.frames = property(_get_frames, _set_frames)

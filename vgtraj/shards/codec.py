@@ -43,10 +43,10 @@ _SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 def encode_frames(frames: np.ndarray | None, indexed: tuple[np.ndarray, np.ndarray] | None = None,
                   level: int = PNG_LEVEL) -> tuple[str, bytes]:
-    """uint8 RGB [T,H,W,3] (or ``indexed`` = (labels [T*H, W] uint8, palette [K,3] uint8)) -> (extension, bytes)."""
+    """uint8 RGB [T,H,W,3] (or ``indexed`` = (labels [T,H,W] uint8, palette [K,3] uint8)) -> (extension, bytes)."""
     if indexed is not None:
         labels, palette = indexed
-        return FRAMES_EXT, paletted_png(labels, palette, level)
+        return FRAMES_EXT, paletted_png(labels.reshape(-1, labels.shape[-1]), palette, level)
     if frames is None or frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
         raise ValueError(f"frames must be uint8 [T,H,W,3], got {getattr(frames, 'dtype', None)} "
                          f"{getattr(frames, 'shape', None)}")

@@ -16,7 +16,7 @@ from vgtraj.shards.codec import encode_frames
 
 
 def clip_to_sample(clip: Clip) -> dict:
-    ext, data = encode_frames(clip.frames, clip.indexed)
+    ext, data = encode_frames(None if clip.indexed is not None else clip.frames, clip.indexed)
     meta = dict(clip.meta)
     meta.setdefault("num_frames", clip.num_frames)
     meta.setdefault("height", clip.height)
