@@ -13,6 +13,8 @@
   ``jsd_floor_interval`` its quantiles; ``floor_clips`` the two sizes. ``above_floor``: the JSD exceeds
   the floor's upper quantile (a one-sided test at that level against "as good as more real data").
 - ``jsd_interval`` is a bootstrap: the clips of both sets resampled with replacement, ``bootstrap`` times.
+  Resampling only adds histogram noise, and JSD is biased upwards by noise, so the interval sits above
+  the point estimate (the point may even lie below it): read it as the spread, not as a centred range.
 - ``likelihood`` follows the WOSAC recipe on the same bins: exp(mean log p) of the real values under the
   generated histogram (pseudocount 0.1); 1 is perfect, higher is better (unlike the divergences).
 - ``config_hash`` (of the evaluation config) and ``feature_version`` make runs comparable or not.

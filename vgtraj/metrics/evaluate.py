@@ -455,6 +455,8 @@ def synthetic_tables(num_clips: int, frames: int, agents: int, seed: int = 0) ->
         "touches_border": rng.random(n) < 0.3,
         "rel_speed": rng.gamma(2, 2, n),
         "rel_accel": rng.normal(0, 1, n),
+        "rel_vx": rng.normal(0, 4, n),
+        "rel_ax": rng.normal(0, 1, n),
     }
     light = cat == "light"
     lights = {k: tracks[k][light] for k in ("clip", "frame", "track_id", "x", "y")}
