@@ -29,23 +29,6 @@ from vgtraj.errors import VgtrajError
 log = logging.getLogger(__name__)
 
 
-STRUCTURE_KEYS = ("agents_per_frame", "ego_present", "lane_share", "lights_per_frame", "unknown_per_frame",
-                  "diversity", "temporal_l1")
-
-
-def eval_scalars(result: dict) -> dict:
-    """The scalars one evaluation logs (metrics.csv columns): JSD/W1 per feature, means, structure."""
-    scalars = {f"eval/{n}/{k}": f[k] for n, f in result["features"].items() for k in ("jsd", "w1")
-               if f[k] is not None}
-    for key in ("mean_jsd", "mean_jsd_floor", "features_above_floor"):
-        if result.get(key) is not None:
-            scalars[f"eval/{key}"] = float(result[key])
-    for side, prefix in (("generated", "eval/structure"), ("real", "eval/structure_real")):
-        values = (result.get("structure") or {}).get(side) or {}
-        scalars.update({f"{prefix}/{k}": float(values[k]) for k in STRUCTURE_KEYS if values.get(k) is not None})
-    return scalars
-
-
 class SceneStatsEval(L.Callback):
     """Scene statistics of G_ema clips against the real ones, every ``every`` iterations.
 
@@ -149,7 +132,7 @@ class SceneStatsEval(L.Callback):
         import matplotlib.pyplot as plt
 
         from vgtraj.metrics.divergence import load_config
-        from vgtraj.metrics.evaluate import score, side_from_clips, wandb_payload
+        from vgtraj.metrics.evaluate import eval_scalars, score, side_from_clips, wandb_payload
         from vgtraj.metrics.scene_stats import StatsParams
         from vgtraj.report.plots import eval_figures
 

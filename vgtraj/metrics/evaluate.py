@@ -152,6 +152,23 @@ def pdf_rows(pdfs: dict[str, dict]) -> list[list]:
     return rows
 
 
+STRUCTURE_KEYS = ("agents_per_frame", "ego_present", "lane_share", "lights_per_frame", "unknown_per_frame",
+                  "diversity", "temporal_l1")
+
+
+def eval_scalars(result: dict) -> dict:
+    """The scalars one evaluation logs (metrics.csv columns): JSD/W1 per feature, means, structure."""
+    scalars = {f"eval/{n}/{k}": f[k] for n, f in result["features"].items() for k in ("jsd", "w1")
+               if f[k] is not None}
+    for key in ("mean_jsd", "mean_jsd_floor", "features_above_floor"):
+        if result.get(key) is not None:
+            scalars[f"eval/{key}"] = float(result[key])
+    for side, prefix in (("generated", "eval/structure"), ("real", "eval/structure_real")):
+        values = (result.get("structure") or {}).get(side) or {}
+        scalars.update({f"{prefix}/{k}": float(values[k]) for k in STRUCTURE_KEYS if values.get(k) is not None})
+    return scalars
+
+
 def wandb_payload(result: dict, pdfs: dict, figures: dict, prefix: str = "eval") -> dict:
     """What one evaluation logs: scalars per feature, the figures as images, binned PDFs as a table."""
     import wandb
@@ -399,7 +416,7 @@ def _log_run(result, pdfs, figures, out: Path, mode, group, run) -> dict:
         except (wandb.errors.Error, ValueError, OSError) as exc:  # e.g. online without credentials
             log.warning("W&B logging skipped (%s); use --wandb offline and `wandb sync` later", exc)
             return {"mode": mode, "error": str(exc)}
-    run.log(wandb_payload(result, pdfs, figures))
+    run.log({**wandb_payload(result, pdfs, figures), **eval_scalars(result)})
     run.summary.update({"mean_jsd": result["mean_jsd"], "mean_jsd_floor": result["mean_jsd_floor"]})
     info = {"mode": mode, "run_id": run.id, "dir": str(getattr(run, "dir", out))}
     if own:
