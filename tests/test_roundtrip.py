@@ -158,7 +158,7 @@ def test_targets_on_real_scenes(real_data):
     assert s["clips"] == 5 and s["gt_objects"] > 800 and s["scored_fraction"] > 0.5
     assert s["precision"] >= 0.97 and s["recall"] >= 0.95 and s["mota"] >= 0.9 and s["pos_rmse_m"] <= 0.2
     assert s["lights_scored"] > 500 and s["light_state_acc"] >= 0.99 and s["light_recall"] >= 0.95
-    assert s["ego_speed_frames"] > 500 and s["ego_speed_rmse_mps"] <= 0.5
+    assert s["ego_speed_samples"] > 500 and s["ego_speed_rmse_mps"] <= 0.5
     for bucket in ("full", "ge_50", "lt_50"):
         b = s["by_visibility"][bucket]
         assert b["gt_objects"] > 50 and b["recall"] >= 0.95 and b["pos_rmse_m"] <= 0.2, bucket

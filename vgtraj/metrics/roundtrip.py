@@ -26,7 +26,9 @@ Dynamics: a matched detection's relative velocity along the ego heading (``rel_v
 feature) and speed are compared with the same Savitzky-Golay dynamics on the true box centres.
 Lights: scored when at least half the disc is inside the frame; matched like boxes; state accuracy
 over matched lights. ``ego_speed_rmse_mps``: the lights table's ego speed against the ego's true
-speed (same smoothing of its world positions) in every frame where it has an estimate.
+speed (same smoothing of its world positions), over the table's rows with an estimate (one per light
+per frame, ``ego_speed_samples``); rows near a glitch in the recorded ego pose, where the truth is not
+known, are left out and counted (``ego_speed_excluded_samples``).
 """
 
 from __future__ import annotations
@@ -290,8 +292,8 @@ class RoundTrip:
         out["light_false_positives"] = self.light_fp
         err = self.ego_speed_err
         out["ego_speed_rmse_mps"] = float(np.sqrt(np.mean(np.square(err)))) if err else None
-        out["ego_speed_frames"] = len(err)
-        out["ego_speed_excluded_frames"] = self.ego_speed_excluded
+        out["ego_speed_samples"] = len(err)
+        out["ego_speed_excluded_samples"] = self.ego_speed_excluded
         out["gate_m"] = self.gate
         return out
 
