@@ -277,3 +277,27 @@ def test_frames_are_paletted_pngs_any_decoder_reads_losslessly():
     _, data = encode_frames(noise)
     with Image.open(io.BytesIO(data)) as im:
         assert im.mode == "RGB" and (np.asarray(im).reshape(noise.shape) == noise).all()
+
+
+def test_one_process_build_reads_each_scene_once(tmp_path, monkeypatch):
+    import vgtraj.raster.build as build
+    import vgtraj.sources
+
+    scenes = write_scenes(tmp_path / "scenes", [(3.0, 0), (3.0, 60), (2.5, 0)])
+    real, read = vgtraj.sources.iter_scenarios, []
+
+    def counting(*args, **kwargs):
+        for sc in real(*args, **kwargs):
+            read.append(sc.id)
+            yield sc
+
+    monkeypatch.setattr(vgtraj.sources, "iter_scenarios", counting)
+    once = build_dataset([scenes], tmp_path / "once", NATURAL, clips_per_shard=2, progress=False)
+    assert sorted(read) == ["s00", "s01", "s02"] and not build._SCENES  # cache emptied after the build
+    read.clear()
+    monkeypatch.setattr(build, "SCENE_CACHE_BYTES", 0)  # nothing kept: the render pass reads again
+    twice = build_dataset([scenes], tmp_path / "twice", NATURAL, clips_per_shard=2, progress=False)
+    assert sorted(read) == ["s00", "s00", "s01", "s01", "s02", "s02"]
+    assert once["counts"] == twice["counts"]
+    a, b = clips_by_key(tmp_path / "once"), clips_by_key(tmp_path / "twice")
+    assert list(a) == list(b) and all((a[k].frames == b[k].frames).all() and a[k].meta == b[k].meta for k in a)

@@ -224,14 +224,26 @@ def _plan_file(task) -> tuple[list, dict]:
     return scenes, counts
 
 
-_SCENES: dict = {}  # (path, record) -> Scenario read while planning, popped when rendered
+class _SceneCache(dict):
+    """(path, record) -> Scenario read while planning, popped when rendered; holds at most
+    ``SCENE_CACHE_BYTES`` of arrays (the first scenes in plan order, which are rendered first)."""
+
+    held = 0
+
+    def clear(self) -> None:
+        super().clear()
+        self.held = 0
+
+
+_SCENES = _SceneCache()
 
 
 def _keep_scene(path: str, record: int, scenario) -> None:
     size = sum(v.nbytes for v in vars(scenario).values() if isinstance(v, np.ndarray))
     size += sum(lane.nbytes for lane in scenario.lanes)
-    if size + sum(size for _, size in _SCENES.values()) <= SCENE_CACHE_BYTES:
-        _SCENES[(path, record)] = (scenario, size)
+    if _SCENES.held + size <= SCENE_CACHE_BYTES:
+        _SCENES[(path, record)] = scenario
+        _SCENES.held += size
 
 
 # ---- render -----------------------------------------------------------------------------------------
@@ -276,7 +288,7 @@ def _scenario(path: str, record: int):
     from vgtraj.sources import iter_scenarios
 
     if (path, record) in _SCENES:
-        return _SCENES.pop((path, record))[0]
+        return _SCENES.pop((path, record))
     state = _cursor.get("state")
     if state is None or state[0] != path or state[1] > record:
         state = [path, -1, None, iter(iter_scenarios([path], skip_bad=True))]
