@@ -203,9 +203,9 @@ def test_callback_logs_scene_statistics_during_training(tmp_path_factory, tmp_pa
         rows = [r for r in csv.DictReader(f) if r.get("eval/structure/agents_per_frame")]
     assert rows and {"eval/mean_jsd", "eval/structure/ego_present", "eval/structure_real/lane_share",
                      "eval/features_above_floor"} <= set(rows[0])
-    assert main(["report", str(tmp_path)]) == 0
-    html = (tmp_path / "report.html").read_text()
+    html = (tmp_path / "report.html").read_text()  # written by the callback itself
     assert "id='learning-curves'" in html and "eval/structure/lane_share" in html
+    assert main(["report", str(tmp_path)]) == 0
 
 
 def test_training_report_plots_the_logged_evaluations(tmp_path, capsys):

@@ -42,6 +42,7 @@ class SceneStatsEval(L.Callback):
         seed: base seed of the generated clips (the same clips at every evaluation, so curves are smooth).
         save_dir: where figures go (default ``<default_root_dir>/eval``).
         at_end: also evaluate when training ends (unless the last iteration was just evaluated).
+        report: after each evaluation, rewrite ``<default_root_dir>/report.html`` (learning curves so far).
     """
 
     def __init__(
@@ -55,10 +56,11 @@ class SceneStatsEval(L.Callback):
         seed: int = 777,
         save_dir: str | None = None,
         at_end: bool = True,
+        report: bool = True,
     ):
         self.real, self.every, self.num_clips, self.seconds = real, every, num_clips, seconds
         self.max_real_clips, self.config_path = max_real_clips, config
-        self.seed, self.save_dir, self.at_end = seed, save_dir, at_end
+        self.seed, self.save_dir, self.at_end, self.report = seed, save_dir, at_end, report
         self._real = None
         self._real_structure: dict | None = None
         self._last_step = -1
@@ -127,6 +129,21 @@ class SceneStatsEval(L.Callback):
         pl_module.G_ema.train(was_training)
         return clips
 
+    @staticmethod
+    def _write_report(trainer) -> None:
+        """Flush the CSV logger (it buffers rows) and redraw the run's learning curves."""
+        from vgtraj.report.html import write_training_report
+
+        root = Path(trainer.default_root_dir)
+        for logger in trainer.loggers:
+            if type(logger).__name__.endswith("CSVLogger"):
+                logger.save()
+        if (root / "metrics.csv").is_file():
+            try:
+                write_training_report(root)
+            except VgtrajError as exc:
+                log.warning("report.html not written: %s", exc)
+
     @torch.no_grad()
     def evaluate(self, trainer, pl_module) -> dict:
         import matplotlib.pyplot as plt
@@ -157,6 +174,8 @@ class SceneStatsEval(L.Callback):
                 logger.log_metrics(scalars, step=step)
         for fig in figures.values():
             plt.close(fig["fig"])
+        if self.report:
+            self._write_report(trainer)
         log.info(
             "iteration %d: scene-stats mean JSD %s (floor %s); agents/frame %.2f (real %s), ego %.2f, "
             "lanes %.2f, diversity %s; figures in %s",
