@@ -8,8 +8,8 @@ MemoryError in that child instead of exhausting the machine; each result carries
 child's peak RSS during that case (Linux: /proc/self/clear_refs).
 
 A case is a dict: ``{"reader": name, "path": file}`` or, for fuzzing, ``{"reader": name, "base": file,
-"seed": n, "out": file}`` (the child derives the mutated bytes from the base file and the seed with
-:func:`mutate`, writes them to ``out`` and reads that).
+"seed": n, "mode": ..., "out": file}`` (the child derives the damaged bytes from the base file and the
+seed with :func:`derive`, writes them to ``out``, reads that and deletes it).
 """
 
 from __future__ import annotations
@@ -65,6 +65,38 @@ def mutate(data: bytes, seed: int) -> bytes:
     return bytes(buf)
 
 
+def derive(base: str, seed: int, mode: str = "bytes") -> bytes:
+    """The damaged file of one fuzz case. ``bytes``: :func:`mutate` the whole file. ``record``: mutate
+    one TFRecord payload and frame it again with valid CRCs (reaches the protobuf parser). ``member``:
+    mutate one tar member and rebuild a valid tar (reaches the PNG, JSON and npz decoders)."""
+    with open(base, "rb") as f:
+        data = f.read()
+    if mode == "bytes":
+        return mutate(data, seed)
+    if mode == "record":
+        from vgtraj.sources import tfrecord
+
+        payloads = list(tfrecord.iter_records(base))
+        i = seed % len(payloads)
+        payloads[i] = mutate(payloads[i], seed)
+        return b"".join(tfrecord.encode_record(p) for p in payloads)
+    if mode == "member":
+        import io
+        import tarfile
+
+        with tarfile.open(fileobj=io.BytesIO(data)) as tar:
+            members = [(m, tar.extractfile(m).read()) for m in tar if m.isfile()]
+        i = seed % len(members)
+        out = io.BytesIO()
+        with tarfile.open(fileobj=out, mode="w") as tar:
+            for j, (info, body) in enumerate(members):
+                body = mutate(body, seed) if j == i else body
+                info.size = len(body)
+                tar.addfile(info, io.BytesIO(body))
+        return out.getvalue()
+    raise ValueError(f"unknown mode {mode}")
+
+
 # --------------------------------------------------------------------------------------------- child
 
 def _read(reader: str, path: str):
@@ -89,11 +121,18 @@ def _read(reader: str, path: str):
         from vgtraj.shards import iter_clips
 
         return repr([(c.key, c.frames.shape, sorted(c.truth or {})) for c in iter_clips(path)])
-    if reader == "checkpoint":
-        from vgtraj.training.generate import load_checkpoint
+    if reader == "generator":  # what generate / eval --ckpt do with a checkpoint
+        import torch
 
-        return repr(sorted(load_checkpoint(path)))
+        from vgtraj.training.generate import generator_from_checkpoint
+
+        return repr(generator_from_checkpoint(path, torch.device("cpu"))[1:])
     raise ValueError(f"unknown reader {reader}")
+
+
+_IMPORTS = {"pickle": ["vgtraj.sources.scenarionet"], "pickle-python": ["vgtraj.sources.safe_pickle"],
+            "scenarionet": ["vgtraj.sources.scenarionet"], "womd": ["vgtraj.sources.womd"],
+            "shard": ["vgtraj.shards", "webdataset", "cv2"], "generator": ["vgtraj.training.generate"]}
 
 
 def _peak_rss_kb() -> int:
@@ -112,17 +151,18 @@ def _child() -> None:
     from vgtraj.errors import InputError
 
     cases = json.load(sys.stdin)
+    for reader in {case["reader"] for case in cases}:  # imports are not a case's memory
+        for module in _IMPORTS.get(reader, ()):
+            __import__(module)
     out = sys.stdout
     for case in cases:
         out.write(json.dumps({"start": case["index"]}) + "\n")
         out.flush()
         path = case.get("path")
         if "base" in case:
-            with open(case["base"], "rb") as f:
-                data = mutate(f.read(), case["seed"])
             path = case["out"]
             with open(path, "wb") as f:
-                f.write(data)
+                f.write(derive(case["base"], case["seed"], case.get("mode", "bytes")))
         before = _reset_peak_rss()
         result = {"index": case["index"]}
         try:

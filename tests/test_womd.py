@@ -21,14 +21,9 @@ def small(seed, **kw):
     return synthetic_scenario(seed, **kw)
 
 
-def test_crc32c_known_value_and_implementations_agree():
-    assert tfrecord.crc32c(b"123456789") == 0xE3069283
-    assert tfrecord.crc32c_numpy(b"123456789") == 0xE3069283
-    rng = np.random.default_rng(0)
-    for n in (0, 3, 1023, 1024, 4097, 100_003, 1 << 20):  # small path, lane counts, ragged padding
-        data = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
-        expected = tfrecord._crc32c_small(data) if n < 200_000 else tfrecord.crc32c(data)
-        assert tfrecord.crc32c_numpy(data) == expected, n
+def test_crc32c_known_values():
+    assert tfrecord.crc32c(b"123456789") == 0xE3069283  # the CRC-32C check value
+    assert tfrecord.crc32c(b"") == 0 and tfrecord.crc32c(bytes(32)) == 0x8A9136AA  # RFC 3720 B.4
 
 
 def test_framing_matches_tfrecord_layout(tmp_path):
@@ -173,3 +168,59 @@ def test_streaming_memory_stays_bounded(tmp_path):
     tracemalloc.stop()
     assert count == 20
     assert peak < 5 * record + 100_000 < os.path.getsize(path) / 2, (peak, record)
+
+
+def _varint(n: int) -> bytes:
+    out = bytearray()
+    while True:
+        out.append((n & 0x7F) | (0x80 if n > 0x7F else 0))
+        n >>= 7
+        if not n:
+            return bytes(out)
+
+
+def _field(number: int, payload: bytes) -> bytes:
+    return _key(number, 2) + _varint(len(payload)) + payload
+
+
+def _header(length: int) -> bytes:
+    head = struct.pack("<Q", length)
+    return head + struct.pack("<I", tfrecord.masked_crc(head))
+
+
+def _timestamps(count: int) -> bytes:
+    return _field(1, struct.pack(f"<{count}d", *(0.1 * i for i in range(count))))  # packed doubles
+
+
+HOSTILE_RECORDS = {
+    # a CRC-valid length header that points 2**62 bytes past a 20-byte file
+    "length pointing past the end": lambda: _header(2**62) + b"x" * 8,
+    # 200k tracks with an id and no state (~5 bytes each) x 20k timestamps: 4e9 cells of dense arrays
+    "empty tracks x timestamps (dense arrays of 100 GB)": lambda: tfrecord.encode_record(
+        _timestamps(20_000) + _field(5, b"id") + _key(6, 0) + _varint(0)
+        + b"".join(_field(2, _key(1, 0) + _varint(i)) for i in range(200_000))),
+    # 40k signals, each in one frame only, x 40k timestamps: 1.6e9 int16 signal states
+    "signals x timestamps (6 GB of signal states)": lambda: tfrecord.encode_record(
+        _timestamps(40_000) + _field(5, b"id") + _field(2, _field(3, b""))
+        + _field(7, b"".join(_field(1, _key(1, 0) + _varint(lane)) for lane in range(40_000)))),
+}
+
+
+@pytest.mark.parametrize("name", list(HOSTILE_RECORDS))
+def test_hostile_record_is_one_named_error_in_bounded_memory(tmp_path, name):
+    from isolated import run_cases
+
+    path = tmp_path / "hostile.tfrecord"
+    path.write_bytes(HOSTILE_RECORDS[name]())
+    (result,) = run_cases([{"reader": "womd", "path": str(path)}])
+    assert result["outcome"] == "error" and result["message"].startswith(f"{path} [record 0]: "), result
+    assert result["rss_growth_mb"] < 300, result
+
+
+def test_record_longer_than_the_cap_is_refused_unread(tmp_path, monkeypatch):
+    path = tmp_path / "long.tfrecord"
+    tfrecord.write_records(path, [b"a" * 64, b"b" * 200])
+    monkeypatch.setattr(tfrecord, "MAX_RECORD_BYTES", 100)
+    frames = list(tfrecord.iter_frames(path))
+    assert frames[0][1] == b"a" * 64 and frames[1][1] is None
+    assert "announces 200 bytes, more than the 100" in str(frames[1][2]) and len(frames) == 2

@@ -83,14 +83,13 @@ def cmd_bench_womd(args) -> int:
 
         read_s = timed(lambda: sum(1 for _ in iter_womd(path)))
         frame_s = timed(lambda: sum(1 for _ in tfrecord.iter_records(path)))
-        payload = next(tfrecord.iter_records(path))
-        numpy_crc_s = timed(lambda: tfrecord.crc32c_numpy(payload))
+    import google_crc32c
+
     mb = size / 1e6
     print(json.dumps({
         "bench": "womd", "records": args.records, "agents_per_record": args.agents, "file_mb": round(mb, 2),
-        "crc32c_impl": tfrecord.CRC32C_IMPL, "repeats": args.repeats,
+        "crc32c_impl": f"google-crc32c ({google_crc32c.implementation})", "repeats": args.repeats,
         "records_per_s": round(args.records / read_s, 1), "mb_per_s": round(mb / read_s, 1),
         "framing_crc_mb_per_s": round(mb / frame_s, 1),
-        "numpy_crc32c_mb_per_s": round(len(payload) / 1e6 / numpy_crc_s, 1),
     }))
     return 0

@@ -47,12 +47,24 @@ def median_dt(ts, path, record, scenario_id) -> float:
     return round(float(np.median(np.diff(ts))), 6)  # microseconds: drops float noise, keeps real jitter
 
 
-def scenario_from_proto(msg, path="<memory>", record=None) -> Scenario:
-    """Map one parsed WOMD ``Scenario`` message onto the contract (validated)."""
+def scenario_from_proto(msg, path="<memory>", record=None, max_elements: int | None = None) -> Scenario:
+    """Map one parsed WOMD ``Scenario`` message onto the contract (validated).
+
+    The arrays are dense [tracks x frames] (and [signals x frames]) however few states the record
+    holds, so a small record that lists many empty tracks and many timestamps could ask for gigabytes;
+    ``max_elements`` (set from the record's size by :func:`parse_record`) refuses that before allocating.
+    """
     sid = msg.scenario_id
     dt = median_dt(msg.timestamps_seconds, path, record, sid)
     t = len(msg.timestamps_seconds)
     n = len(msg.tracks)
+
+    def check(elements: int, what: str) -> None:
+        if max_elements is not None and elements > max_elements:
+            raise ScenarioError(path, f"{what} need {elements} array elements, more than a record of this size can "
+                                f"describe ({max_elements})", record=record, scenario_id=sid, field=what)
+
+    check(6 * n * t, "tracks x timestamps")
     cols = {k: np.zeros((n, t), np.float32) for k in ("x", "y", "heading", "length", "width")}
     valid = np.zeros((n, t), bool)
     for i, track in enumerate(msg.tracks):  # one tuple per state: the attribute reads dominate the cost
@@ -77,6 +89,7 @@ def scenario_from_proto(msg, path="<memory>", record=None) -> Scenario:
         for ls in dyn.lane_states:
             key = str(ls.lane) if ls.HasField("lane") else f"stop:{ls.stop_point.x:.2f},{ls.stop_point.y:.2f}"
             if key not in raw:
+                check(6 * n * t + 2 * (len(raw) + 1) * t, "signals x timestamps")
                 raw[key] = np.full(t, NOT_OBSERVED, np.int16)
                 pos[key] = (ls.stop_point.x, ls.stop_point.y)
             raw[key][frame] = ls.state
@@ -103,7 +116,7 @@ def parse_record(payload: bytes, path="<memory>", record=None) -> Scenario:
         msg = ScenarioProto.FromString(payload)
     except DecodeError as exc:
         raise InputError(path, f"record is not a WOMD Scenario protocol buffer ({exc})", record=record) from None
-    return scenario_from_proto(msg, path, record)
+    return scenario_from_proto(msg, path, record, max_elements=len(payload) + (1 << 20))
 
 
 def iter_womd(path: str | os.PathLike, skip_bad: bool = False, counts: dict | None = None) -> Iterator[Scenario]:

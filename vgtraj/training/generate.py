@@ -38,7 +38,9 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for truncated / foreign files
         raise InputError(path, f"not a readable checkpoint: {str(exc).splitlines()[0]}") from None
-    if "hyper_parameters" not in ckpt or not any(k.startswith("G_ema.") for k in ckpt.get("state_dict", {})):
+    state = ckpt.get("state_dict") if isinstance(ckpt, dict) else None
+    if (not isinstance(state, dict) or not isinstance(ckpt.get("hyper_parameters"), dict)
+            or not any(isinstance(k, str) and k.startswith("G_ema.") for k in state)):
         raise InputError(path, "checkpoint holds no vgtraj VideoGAN (no G_ema weights / hyper-parameters)")
     return ckpt
 
@@ -47,13 +49,21 @@ def generator_from_checkpoint(path, device: torch.device) -> tuple[torch.nn.Modu
     """(G_ema in eval mode on ``device``, the model hyper-parameters, checkpoint info)."""
     ckpt = load_checkpoint(path)
     hparams = dict(ckpt["hyper_parameters"])
-    G = build_generator(hparams)
-    state = {k[len("G_ema."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("G_ema.")}
+    state = {k[len("G_ema."):]: v for k, v in ckpt["state_dict"].items() if isinstance(k, str) and k.startswith("G_ema.")}
+    # the hyper-parameters come from the file too: build on the meta device (no memory) and compare with
+    # the stored weights before allocating, so a small file cannot ask for a huge model
     try:
-        G.load_state_dict(state)
-    except RuntimeError as exc:
-        raise InputError(path, f"G_ema weights do not fit the generator its hyper-parameters describe: {exc}") from None
-    info = {"iteration": int(ckpt.get("global_step", 0)), "epoch": int(ckpt.get("epoch", 0))}
+        with torch.device("meta"):
+            wanted = {k: tuple(v.shape) for k, v in build_generator(hparams).state_dict().items()}
+        info = {"iteration": int(ckpt.get("global_step", 0)), "epoch": int(ckpt.get("epoch", 0))}
+    except (TypeError, KeyError, ValueError, AttributeError, RuntimeError) as exc:
+        raise InputError(path, f"hyper-parameters do not describe a vgtraj generator: {exc}") from None
+    stored = {k: tuple(v.shape) for k, v in state.items() if isinstance(v, torch.Tensor)}
+    if stored != wanted:
+        odd = sorted(set(stored.items()) ^ set(wanted.items()))[:3]
+        raise InputError(path, f"G_ema weights do not fit the generator its hyper-parameters describe (e.g. {odd})")
+    G = build_generator(hparams)
+    G.load_state_dict(state)
     return G.eval().requires_grad_(False).to(device), hparams, info
 
 
