@@ -198,7 +198,7 @@ def test_killed_process_leaves_no_corrupt_shard(tmp_path):
 
 def test_bench_raster_reports_rates(tmp_path, capsys):
     scenes = write_scenes(tmp_path / "scenes", [(3.0, 0), (2.0, 30)])
-    assert main(["bench", "raster", "--scenes", str(scenes), "--runs", "2", "--json"]) == 0
+    assert main(["bench", "raster", "--scenes", str(scenes), "--runs", "2", "--json", "--codecs"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["frames"] == 30 + 20 and out["clips"] == 2 and (out["height"], out["width"]) == (96, 54)
     assert out["frames_per_s"] > 0 and out["clips_per_s"] == pytest.approx(out["frames_per_s"] / 25, rel=1e-2)
@@ -209,6 +209,10 @@ def test_bench_raster_reports_rates(tmp_path, capsys):
         assert out[key] > 0, key
     assert out["build_vs_naive"] == pytest.approx(out["build_frames_per_s"] / out["naive_frames_per_s"], abs=0.06)
     assert 0 < out["frame_bytes_per_clip"] < out["bytes_per_clip"]
+    # every encoding compared decoded back to the exact frames (compare_codecs raises otherwise)
+    used = out["codecs"]["paletted, ISA-L level 1 (used)"]
+    assert len(out["codecs"]) == 7 and used["bytes_per_clip"] == out["frame_bytes_per_clip"]
+    assert all(c["frames_per_cpu_s"] > 0 and c["bytes_per_clip"] > 0 for c in out["codecs"].values())
 
 
 def test_naive_renderer_draws_the_same_scene(tmp_path):

@@ -51,7 +51,7 @@ def default_scenes() -> tuple[list[Path], str]:
     return found, f"simulated ({SUMO_CACHE})"
 
 
-def bench_raster(config: RasterConfig, scenes=None, runs: int = 5) -> dict:
+def bench_raster(config: RasterConfig, scenes=None, runs: int = 5, codecs: bool = False) -> dict:
     import cv2
 
     from vgtraj.raster.build import build_dataset
@@ -145,7 +145,58 @@ def bench_raster(config: RasterConfig, scenes=None, runs: int = 5) -> dict:
                                                 for s in samples), 1),
         "frame_bytes_per_clip": round(statistics.mean(frame_bytes), 1),
         "config": config.name,
+        **({"codecs": compare_codecs(last, runs)} if codecs else {}),
     }
+
+
+def compare_codecs(clips: list, runs: int = 5) -> dict:
+    """Speed (frames per CPU-second, median) and size (bytes per clip) of lossless frame encodings that any
+    PNG reader decodes, on rendered clips; each is checked to decode to the clip's exact frames."""
+    import io
+    import zlib
+
+    import cv2
+    from isal import isal_zlib
+    from PIL import Image
+
+    from vgtraj.shards.codec import isal_level1, paletted_png
+
+    def pil(level):
+        def encode(labels, palette, _):
+            image = Image.fromarray(labels, "P")
+            image.putpalette(np.asarray(palette, np.uint8)[: int(labels.max()) + 1].ravel().tolist())
+            buf = io.BytesIO()
+            image.save(buf, "PNG", compress_level=level)
+            return buf.getvalue()
+        return encode
+
+    def rgb_opencv(level):
+        def encode(labels, palette, bgr):
+            return cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, level])[1].tobytes()
+        return encode
+
+    choices = {
+        "paletted, ISA-L level 1 (used)": lambda lab, pal, _: paletted_png(lab, pal, isal_level1),
+        "paletted, ISA-L level 3": lambda lab, pal, _: paletted_png(lab, pal, lambda b: isal_zlib.compress(b, 3)),
+        "paletted, zlib level 1": lambda lab, pal, _: paletted_png(lab, pal, lambda b: zlib.compress(b, 1)),
+        "paletted, zlib level 6": lambda lab, pal, _: paletted_png(lab, pal, lambda b: zlib.compress(b, 6)),
+        "paletted, PIL level 6 (before, less its colour search)": pil(6),
+        "paletted, PIL level 1": pil(1),
+        "RGB, OpenCV level 1": rgb_opencv(1),
+    }
+    inputs = [(c.indexed[0].reshape(-1, c.width), c.indexed[1],
+               np.ascontiguousarray(c.frames.reshape(-1, c.width, 3)[..., ::-1]), c) for c in clips if c.indexed]
+    frames = sum(c.num_frames for *_, c in inputs)
+    out = {}
+    for name, encode in choices.items():
+        _, cpu, data = _timed(lambda enc=encode: [enc(lab, pal, bgr) for lab, pal, bgr, _ in inputs], runs)
+        for blob, (*_, clip) in zip(data, inputs):
+            back = cv2.imdecode(np.frombuffer(blob, np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+            if not np.array_equal(back.reshape(clip.frames.shape), clip.frames):
+                raise VgtrajError(f"codec {name!r} is not lossless")
+        out[name] = {"frames_per_cpu_s": round(frames / statistics.median(cpu), 1),
+                     "bytes_per_clip": round(statistics.mean(len(b) for b in data), 1)}
+    return out
 
 
 def _timed(fn, runs: int):

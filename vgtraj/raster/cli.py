@@ -51,6 +51,7 @@ def register(commands, bench) -> None:
                    help="scene files/folders (default: $VGTRAJ_REAL_DATA, else cached SUMO scenes)")
     p.add_argument("--config", default="paper", help="raster preset or YAML (default: paper)")
     p.add_argument("--runs", type=int, default=5, help="runs; the median is reported (default 5)")
+    p.add_argument("--codecs", action="store_true", help="also compare lossless frame encodings (speed, size)")
     p.add_argument("--json", action="store_true", help="JSON output (always on; accepted for symmetry)")
     p.set_defaults(func=cmd_bench)
 
@@ -141,5 +142,5 @@ def cmd_bench(args) -> int:
     from vgtraj.raster.bench import bench_raster
     from vgtraj.raster.config import load_raster_config
 
-    print(json.dumps(bench_raster(load_raster_config(args.config), args.scenes, args.runs)))
+    print(json.dumps(bench_raster(load_raster_config(args.config), args.scenes, args.runs, args.codecs)))
     return 0

@@ -7,23 +7,25 @@ back to RGB PNG. Both are plain PNGs under the same key, so any PNG decoder read
 
 Why the paletted PNG is assembled here rather than by PIL: encoding was ~70 % of a dataset build's CPU
 time. The renderer already holds the palette indices (``Clip.indexed``), so no colour search is needed,
-and the index rows are deflated by ISA-L (``isal``), a standard zlib stream ~4x faster than zlib's
-fastest level. Measured on the shared real scenes (96x54x150, `vgtraj bench raster`'s clips, CPU time):
+and the index rows are deflated by ISA-L (``isal``), a standard zlib stream ~3x faster than zlib's
+fastest level. Measured by `vgtraj bench raster --codecs` on the shared real scenes (96x54, 150-frame
+clips, medians of CPU time, machine shared; every choice decodes to the exact frames):
 
-=====================================  ===============  =========
-encoder (paletted, from indices)        frames / CPU-s   kB / clip
-=====================================  ===============  =========
-PIL, zlib level 6 (the old default)             ~24k       14.8
-PIL, zlib level 1                               ~45k       30.7
-OpenCV, level 1, no filter / Sub / Up       ~43k / 36k     37 / 37
-zlib level 1 / 3, no filter                 ~60k / 51k     37 / 27
-ISA-L level 1, no filter (chosen)              ~225k       38
-ISA-L level 1, Sub filter                      ~183k       33
-ISA-L level 3, no filter / Sub              ~92k / 79k     31 / 27
-=====================================  ===============  =========
+=======================================================  ==============  =========
+encoding (from the renderer's labels)                     frames/CPU-s   kB / clip
+=======================================================  ==============  =========
+paletted PNG, ISA-L level 1 (chosen)                            ~217k       38.0
+paletted PNG, ISA-L level 3                                      ~86k       31.0
+paletted PNG, zlib level 1 / level 6                        ~66k / 27k    37.0 / 16.3
+paletted PNG, PIL level 6 (before; plus a colour search)         ~25k       14.9
+paletted PNG, PIL level 1                                        ~49k       33.6
+RGB PNG, OpenCV level 1                                          ~10k       62.0
+=======================================================  ==============  =========
 
-Deflate's 32 kB window spans ~6 frames of 96x54 indices, so unfiltered rows match the same rows of the
-previous frames; ``PNG_LEVEL`` trades speed for size (0-3: ISA-L levels, 4-9: zlib).
+PNG row filters (Sub/Up, tried with OpenCV and ISA-L) cost speed and saved at most ~13 %: deflate's
+32 kB window spans ~6 frames of 96x54 indices, so unfiltered rows already match the same rows of the
+previous frames. The price of speed is size: a 20k-clip dataset holds ~0.8 GB of frames (zlib level 6:
+~0.3 GB), while encoding drops from ~40 % of a build's CPU time at zlib level 6 to ~5 %.
 """
 
 from __future__ import annotations
@@ -36,17 +38,21 @@ import numpy as np
 from isal import isal_zlib
 
 FRAMES_EXT = "frames.png"
-PNG_LEVEL = 1
 INDEX_OFFSET = 16
+
+
+def isal_level1(raw: bytes) -> bytes:
+    """The chosen deflate: ISA-L level 1 as a zlib stream (what a PNG's IDAT holds)."""
+    return isal_zlib.compress(raw, 1)
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def encode_frames(frames: np.ndarray | None, indexed: tuple[np.ndarray, np.ndarray] | None = None,
-                  level: int = PNG_LEVEL) -> tuple[str, bytes]:
+def encode_frames(frames: np.ndarray | None, indexed: tuple[np.ndarray, np.ndarray] | None = None
+                  ) -> tuple[str, bytes]:
     """uint8 RGB [T,H,W,3] (or ``indexed`` = (labels [T,H,W] uint8, palette [K,3] uint8)) -> (extension, bytes)."""
     if indexed is not None:
         labels, palette = indexed
-        return FRAMES_EXT, paletted_png(labels.reshape(-1, labels.shape[-1]), palette, level)
+        return FRAMES_EXT, paletted_png(labels.reshape(-1, labels.shape[-1]), palette)
     if frames is None or frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
         raise ValueError(f"frames must be uint8 [T,H,W,3], got {getattr(frames, 'dtype', None)} "
                          f"{getattr(frames, 'shape', None)}")
@@ -60,15 +66,15 @@ def encode_frames(frames: np.ndarray | None, indexed: tuple[np.ndarray, np.ndarr
         runs = np.diff(np.r_[starts, len(packed)])
         index = np.repeat(np.searchsorted(colours, packed[starts]).astype(np.uint8), runs)
         rgb = np.stack([(colours >> 16) & 255, (colours >> 8) & 255, colours & 255], 1).astype(np.uint8)
-        return FRAMES_EXT, paletted_png(index.reshape(t * h, w), rgb, level)
+        return FRAMES_EXT, paletted_png(index.reshape(t * h, w), rgb)
     tall = np.ascontiguousarray(frames.reshape(t * h, w, 3)[..., ::-1])  # RGB -> BGR for OpenCV
-    ok, buf = cv2.imencode(".png", tall, [cv2.IMWRITE_PNG_COMPRESSION, max(1, level)])
+    ok, buf = cv2.imencode(".png", tall, [cv2.IMWRITE_PNG_COMPRESSION, 1])
     if not ok:
         raise ValueError("PNG encoding failed")
     return FRAMES_EXT, buf.tobytes()
 
 
-def paletted_png(labels: np.ndarray, palette: np.ndarray, level: int = PNG_LEVEL) -> bytes:
+def paletted_png(labels: np.ndarray, palette: np.ndarray, deflate=isal_level1) -> bytes:
     """An 8-bit paletted PNG of ``labels`` [rows, cols] whose colours are ``palette[labels]``.
 
     Every row gets filter type 0 (none); the palette is cut to the highest label used. Indices are
@@ -88,7 +94,7 @@ def paletted_png(labels: np.ndarray, palette: np.ndarray, level: int = PNG_LEVEL
     np.add(labels, offset, out=scan[:, 1:], dtype=np.uint8)
     palette = np.concatenate([np.zeros((offset, 3), np.uint8), palette[:used]])
     raw = scan.tobytes()
-    data = isal_zlib.compress(raw, level) if level <= 3 else zlib.compress(raw, level)
+    data = deflate(raw)  # any zlib-format compressor: isal_level1, or e.g. lambda b: zlib.compress(b, 6)
     header = struct.pack(">IIBBBBB", cols, rows, 8, 3, 0, 0, 0)  # bit depth 8, colour type 3 (palette)
     return b"".join([_SIGNATURE, _chunk(b"IHDR", header), _chunk(b"PLTE", palette.tobytes()),
                      _chunk(b"IDAT", data), _chunk(b"IEND", b"")])
