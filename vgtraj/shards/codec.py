@@ -25,7 +25,7 @@ RGB PNG, OpenCV level 1                                          ~10k       62.0
 PNG row filters (Sub/Up, tried with OpenCV and ISA-L) cost speed and saved at most ~13 %: deflate's
 32 kB window spans ~6 frames of 96x54 indices, so unfiltered rows already match the same rows of the
 previous frames. The price of speed is size: a 20k-clip dataset holds ~0.8 GB of frames (zlib level 6:
-~0.3 GB), while encoding drops from ~40 % of a build's CPU time at zlib level 6 to ~5 %.
+~0.3 GB), while encoding takes ~5 % of a build's CPU time instead of ~30 % at zlib level 6.
 """
 
 from __future__ import annotations
