@@ -164,10 +164,9 @@ def _spread(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
 def place_repeats(windows: list[Window], copies: list[int], shifted: list[Window]) -> list[list[tuple[Window, bool]]]:
     """Repeats of one scene's windows: for window i, ``copies[i] - 1`` (window, duplicate) pairs.
 
-    A repeat takes a free shifted window of the same kind (turning or not), preferring ones nearest to
-    its source (assigned to the nearest source of that kind) and, among those, the one farthest from
-    every start already used, so repeats spread over the scene; when none is left it duplicates its
-    source window.
+    Each shifted window belongs to the nearest window of its kind (turning or not) that is repeated; a
+    repeat takes, from its source's share, the shifted window farthest from every start already used, so
+    repeats spread over the scene; when its share is used up it duplicates its source window.
     """
     out: list[list[tuple[Window, bool]]] = [[] for _ in windows]
     used = [w.start for w, c in zip(windows, copies) if c > 0]
