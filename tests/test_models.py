@@ -18,9 +18,10 @@ def one_thread():
 
 
 def tiny_generator(height=24, width=14, seed=0, **kwargs):
+    """In eval mode, as generation uses G_ema (training mode moves the magnitude EMAs every call)."""
     torch.manual_seed(seed)
     return Generator(height, width, width_mult=1 / 16, noise_channels=2, filters_per_channel=8, w_dim=32,
-                     min_period=4, max_period=32, **kwargs)
+                     min_period=4, max_period=32, **kwargs).eval()
 
 
 def noise(G, batch, frames, seed):
@@ -28,12 +29,52 @@ def noise(G, batch, frames, seed):
 
 
 @pytest.mark.parametrize("hw", [(58, 32), (78, 44), (96, 54), (116, 64), (154, 86), (20, 36), (5, 3)])
-def test_spatial_plan_ends_at_size_from_small_base(hw):
+def test_spatial_plan_halves_four_times_down_to_a_sixteenth(hw):
     sizes = spatial_plan(*hw)
-    assert sizes[-1] == hw
-    assert max(sizes[0]) <= 6
+    assert sizes[-1] == hw and len(sizes) == 5
+    assert sizes[0] == (-(-hw[0] // 16), -(-hw[1] // 16))
     for (h0, w0), (h1, w1) in zip(sizes[:-1], sizes[1:]):  # each stage is ×2 then a crop of ≤ 1 px
         assert 2 * h0 - 1 <= h1 <= 2 * h0 and 2 * w0 - 1 <= w1 <= 2 * w0
+
+
+def test_block_plan_follows_the_reference_low_resolution_network():
+    """36×64 (the reference's frame): T0 at 3×4, T1-T2 at 5×8, T3-T5 at 9×16, four per-frame blocks."""
+    G = Generator(36, 64, width_mult=1 / 64, filters_per_channel=4, w_dim=16, min_period=4, max_period=8)
+    grid = G.sizes[0]
+    seen = []
+    for block in G.temporal_blocks:
+        grid = block.size or grid
+        seen.append(grid)
+    assert seen == [(3, 4), (5, 8), (5, 8), (9, 16), (9, 16), (9, 16)]
+    assert [b.size for b in G.frame_blocks] == [(18, 32), None, (36, 64), None]
+    assert [b.conv1.weight.shape[0] for b in G.temporal_blocks] == [8, 8, 8, 8, 4, 4]  # 512 ... 256 / 64
+    assert [b.conv1.weight.shape[0] for b in G.frame_blocks] == [2, 2, 1, 1]  # 128, 128, 64, 64 / 64
+
+
+def test_magnitude_ema_moves_in_training_only_and_eval_is_batch_independent():
+    G = tiny_generator()
+    z = noise(G, 3, 8, 0)
+    G.train()
+    with torch.no_grad():
+        G(z)
+    moved = [float(m.magnitude_ema) for m in G.modules() if hasattr(m, "magnitude_ema")]
+    assert moved and all(abs(v - 1.0) > 1e-4 for v in moved)
+    G.eval()
+    with torch.no_grad():
+        together = G(z)
+        alone = torch.cat([G(z[i:i + 1]) for i in range(3)])
+    assert [float(m.magnitude_ema) for m in G.modules() if hasattr(m, "magnitude_ema")] == moved
+    torch.testing.assert_close(together, alone, atol=1e-5, rtol=0)
+
+
+def test_generator_starts_from_the_background_colour():
+    """rgb_offset: at initialisation the frame is the background plus small deviations."""
+    G = tiny_generator(rgb_offset=(1.0, 1.0, 1.0))
+    with torch.no_grad():
+        video = G.eval()(noise(G, 2, 8, 0))
+    assert abs(float(video.mean()) - 1.0) < 0.3
+    with torch.no_grad():
+        assert abs(float(tiny_generator()(noise(G, 2, 8, 0)).mean())) < 0.3
 
 
 @pytest.mark.parametrize("hw,frames", [((96, 54), 3), ((58, 32), 17), ((20, 36), 33), ((5, 3), 1)])
@@ -100,7 +141,7 @@ def test_filtered_noise_has_unit_variance_and_longer_periods_vary_slower():
 
 
 def test_generator_gradients_reach_every_parameter():
-    G = tiny_generator(16, 12)
+    G = tiny_generator(16, 12).train()
     G(noise(G, 2, 4, 0)).square().mean().backward()
     missing = [n for n, p in G.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
     assert not missing
@@ -131,11 +172,27 @@ def test_discriminator_gradients_reach_every_parameter_and_input():
         D(torch.randn(1, 3, 16, 14, 24))
 
 
-def test_full_width_parameter_counts():
+def test_full_width_parameter_counts_within_ten_percent_of_the_reference():
+    """At the reference's 36×64 frame: G 83.2M, D 46.4M (LongVideoGAN's low-resolution network)."""
     torch.manual_seed(0)
-    g, d = count_params(Generator(96, 54)), count_params(Discriminator(96, 54, 128))
-    assert 75e6 < g < 95e6  # reference: 83.2M
-    assert 35e6 < d < 60e6  # reference: 46.4M
+    g, d = count_params(Generator(36, 64)), count_params(Discriminator(36, 64, 128))
+    assert abs(g / 83.2e6 - 1) < 0.10
+    assert abs(d / 46.4e6 - 1) < 0.10
+
+
+@pytest.mark.parametrize("group", [0, 4])
+def test_minibatch_std_lets_the_logit_see_its_group_and_flags_collapse(group):
+    torch.manual_seed(0)
+    D = Discriminator(32, 18, num_frames=16, width_mult=1 / 16, mbstd_group=group, square=False)
+    video = torch.randn(4, 3, 16, 32, 18, requires_grad=True)
+    (grad,) = torch.autograd.grad(D(video)[0], video)
+    assert bool(grad[1:].abs().sum() > 0) == (group > 1)  # without it, clips never mix
+    if group:
+        from vgtraj.models.discriminator import minibatch_std
+
+        x = torch.randn(4, 8, 2, 3, 2)
+        assert torch.all(minibatch_std(x.clone()[:1].expand(4, -1, -1, -1, -1), 4)[:, -1] < 1e-3)
+        assert torch.all(minibatch_std(x, 4)[:, -1] > 0.3)
 
 
 @pytest.mark.slow

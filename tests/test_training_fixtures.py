@@ -60,12 +60,15 @@ def test_box_shards_round_trip(tmp_path):
 
 # A tiny VideoGAN (24x16 frames, 8-frame windows) that trains a few iterations in seconds on CPU.
 TINY_GENERATOR = '{"filters_per_channel": 8, "w_dim": 32, "min_period": [4, 6], "max_period": [12, 16]}'
+# at 1/32 width the reference's first D layer would have one channel, too few to see colours
+TINY_DISCRIMINATOR = '{"rgb_channels": 256, "channels": [128, 128, 256, 256], "epilogue_channels": 512, "dense_channels": 512}'
 
 
 def tiny_train_args(shards: Path, root: Path, max_steps: int, every: int = 2, extra: list[str] = ()) -> list[str]:
     return ["--data.shards", str(shards), "--data.clip_frames", "8", "--data.batch_size", "2",
             "--data.num_workers", "0", "--data.shuffle_buffer", "4", "--model.gen_frames", "10",
-            "--model.width_mult", "0.03125", "--model.generator", TINY_GENERATOR, "--model.r1_interval", "2",
+            "--model.width_mult", "0.03125", "--model.generator", TINY_GENERATOR,
+            "--model.discriminator", TINY_DISCRIMINATOR, "--model.r1_interval", "2",
             "--model.ema_half_life_kimg", "0.01", "--model.ema_rampup_kimg", "0.005",
             "--model.blur_sigma", "1.0", "--model.blur_fade_kimg", "0.012",  # fades over 6 iterations
             "--trainer.max_steps", str(max_steps), "--trainer.default_root_dir", str(root),

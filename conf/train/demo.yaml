@@ -28,7 +28,7 @@ model:
   blur_sigma: 4.0
   blur_fade_kimg: 2.0
   generator: {filters_per_channel: 16, w_dim: 64, min_period: [8, 16], max_period: [64, 128],
-              frame_channels: [256, 128]}
+              frame_channels: [256, 256, 128, 128]}
   # no square padding: D sees the 96x54 frame only (44 % less D compute than the 96x96 square)
   discriminator: {rgb_channels: 128, square: false}
   # colour jitter, translation and cut-out off: they guard D against overfitting in long runs, but in

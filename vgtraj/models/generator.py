@@ -2,14 +2,20 @@
 
 Time: filtered noise → per-frame mapping → w at every block's rate (low-pass + ×2 down, repeated) →
 six temporal residual blocks from 1/32 of the frame rate up to the full rate (×2 linear upsampling
-between them) → per-frame blocks → RGB. Every temporal operation is 'valid', so the network is fully
-convolutional in time: the frames [a, a+T) depend only on noise near them, which is what makes
-chunked synthesis of long videos exact. Time positions are tracked in output frames: level j holds
-samples at multiples of 2**j, and each level's needed range is derived back from the output frames.
+after each but the last) → four per-frame blocks → RGB. Every temporal operation is 'valid', so the
+network is fully convolutional in time: the frames [a, a+T) depend only on noise near them, which is
+what makes chunked synthesis of long videos exact. Time positions are tracked in output frames: level j
+holds samples at multiples of 2**j, and each level's needed range is derived back from the output frames.
 
-Space: a small base grid (long edge ≤ ``max_base``) doubled S times, each doubling followed by a
-centre crop to ceil(H / 2**k) × ceil(W / 2**k), so any H×W (portrait or landscape) comes out exactly.
-The per-frame blocks do the last two doublings; the temporal blocks do the others.
+Space: a base grid of ceil(H/16) × ceil(W/16) doubled four times, each doubling followed by a centre
+crop to ceil(H / 2**k) × ceil(W / 2**k), so any H×W (portrait or landscape) comes out exactly. As in the
+reference (36×64: 3×4 → 5×8 → 9×16 → 18×32 → 36×64), temporal blocks T1 and T3 double space, so one
+temporal block works on the coarsest grid, two on the next and three at 1/4 of the frame size, where
+the motion of small objects is drawn; per-frame blocks F0 and F2 do the last two doublings.
+
+Residual blocks follow the reference order: conv0 + bias + leaky ReLU, conv1 (linear, no bias), a 1×1
+skip, sum × √0.5, then upsampling, then bias + leaky ReLU and a clamp at ±256. Every modulated conv
+normalises its input by a running magnitude EMA (``ModConv3d``).
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from vgtraj.models.layers import (
     EqConv3d,
     EqLinear,
     ModConv3d,
+    activate,
     lowpass_fir,
     upsample_space,
     upsample_time_linear,
@@ -32,13 +39,11 @@ from vgtraj.models.layers import (
 from vgtraj.models.noise import TemporalNoise
 
 Range = tuple[int, int]  # inclusive first and last position, in output frames
+SQRT_HALF = 1 / math.sqrt(2)
 
 
-def spatial_plan(height: int, width: int, max_base: int = 6) -> list[tuple[int, int]]:
+def spatial_plan(height: int, width: int, doublings: int = 4) -> list[tuple[int, int]]:
     """Grid sizes from the base to H×W: each is the next one halved and rounded up."""
-    doublings = 0
-    while math.ceil(max(height, width) / 2**doublings) > max_base:
-        doublings += 1
     return [(math.ceil(height / 2**k), math.ceil(width / 2**k)) for k in range(doublings, -1, -1)]
 
 
@@ -70,26 +75,34 @@ def w_ranges(blocks: list[Range], half_taps: int) -> list[Range]:
     return out
 
 
-class TemporalBlock(nn.Module):
-    """Residual block of two modulated 3×3×3 convs (valid in time), optional spatial ×2 first."""
+class SynthesisBlock(nn.Module):
+    """Residual block of two modulated (kt×3×3) convs, valid in time, then an optional spatial ×2.
 
-    def __init__(self, cin: int, cout: int, w_dim: int, kt: int, size: tuple[int, int] | None):
+    ``forward`` returns the pre-activation sum (upsampled); ``finish`` adds the bias and applies the
+    activation and clamp, so the caller can upsample in time in between, as the reference does.
+    """
+
+    def __init__(self, cin: int, cout: int, w_dim: int, kt: int, size: tuple[int, int] | None,
+                 clamp: float | None = 256.0, magnitude_beta: float | None = 0.999):
         super().__init__()
         self.size = size  # target H×W after the spatial ×2, or None
         self.kt = kt
-        self.conv1 = ModConv3d(cin, cout, w_dim, (kt, 3, 3))
-        self.conv2 = ModConv3d(cout, cout, w_dim, (kt, 3, 3))
-        self.skip = EqConv3d(cin, cout, (1, 1, 1), bias=False) if cin != cout else None
+        self.conv0 = ModConv3d(cin, cout, w_dim, (kt, 3, 3), magnitude_beta=magnitude_beta)
+        self.conv1 = ModConv3d(cout, cout, w_dim, (kt, 3, 3), activation="linear", bias=False,
+                               magnitude_beta=magnitude_beta)
+        self.skip = EqConv3d(cin, cout, (1, 1, 1), bias=False)
+        self.bias = nn.Parameter(torch.zeros(cout))
+        self.clamp = clamp
 
     def forward(self, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-        if self.size is not None:
-            x = upsample_space(x, *self.size)
         c = self.kt // 2
-        y = self.conv2(self.conv1(x, w), w[:, :, c: w.shape[2] - c])
-        skip = x[:, :, 2 * c: x.shape[2] - 2 * c]
-        if self.skip is not None:
-            skip = self.skip(skip)
-        return (y + skip) * (1 / math.sqrt(2))
+        y = self.conv1(self.conv0(x, w), w[:, :, c: w.shape[2] - c])
+        x = (y + self.skip(x[:, :, 2 * c: x.shape[2] - 2 * c])) * SQRT_HALF
+        return upsample_space(x, *self.size) if self.size is not None else x
+
+    def finish(self, x: torch.Tensor) -> torch.Tensor:
+        x = activate(x + self.bias.to(x.dtype)[None, :, None, None, None], "lrelu")
+        return x.clamp(-self.clamp, self.clamp) if self.clamp is not None else x
 
 
 class Generator(nn.Module):
@@ -97,15 +110,18 @@ class Generator(nn.Module):
 
     ``min_period``/``max_period`` set the noise filter bank (shorten them for fast CPU tests: the
     noise padding is about the longest period). ``temporal_channels``/``frame_channels`` are the
-    full-width channel counts, scaled by ``width_mult``.
+    full-width output channels of the temporal and per-frame blocks, scaled by ``width_mult``;
+    ``temporal_up``/``frame_up`` name the blocks that double space (the reference's T1, T3, F0, F2).
     """
 
     def __init__(self, height: int = 96, width: int = 54, width_mult: float = 1.0, noise_channels: int = 8,
                  filters_per_channel: int = 128, w_dim: int = 1024, mapping_layers: int = 2,
                  min_period=(40.0, 90.0), max_period=(1500.0, 3600.0),
-                 temporal_channels=(512, 512, 512, 512, 512, 256), frame_channels=(128, 64),
-                 max_base: int = 6, w_filter_taps: int = 13, mapping_lr_mul: float = 0.01,
-                 rgb_gain: float = 0.25):
+                 temporal_channels=(512, 512, 512, 512, 256, 256), frame_channels=(128, 128, 64, 64),
+                 temporal_up=(1, 3), frame_up=(0, 2), input_channels: int | None = None,
+                 w_filter_taps: int = 13, mapping_lr_mul: float = 0.01, rgb_gain: float = 0.25,
+                 magnitude_beta: float | None = 0.999, clamp: float | None = 256.0,
+                 rgb_offset: tuple[float, float, float] | None = None):
         super().__init__()
         if height < 1 or width < 1:
             raise VgtrajError(f"generator size must be positive, got {height}x{width}")
@@ -115,8 +131,15 @@ class Generator(nn.Module):
         self.levels = len(temporal_channels)
         self.temporal_stride = 2 ** (self.levels - 1)
         self.rgb_gain = rgb_gain
+        # The colour every pixel starts from. BEV frames are mostly background (white = +1 in G's [-1, 1]),
+        # and Adam moves a bias by about lr per step: from 0, toRGB's bias needs thousands of steps just to
+        # whiten the canvas (`vgtraj bench capacity` stalled at the mean image). Starting from the
+        # background, G only has to paint what differs from it.
+        self.register_buffer("rgb_offset", torch.tensor(rgb_offset or (0.0, 0.0, 0.0), dtype=torch.float32),
+                             persistent=False)
         ch = [max(1, round(c * width_mult)) for c in temporal_channels]
         fch = [max(1, round(c * width_mult)) for c in frame_channels]
+        cin0 = max(1, round((input_channels or temporal_channels[0]) * width_mult))
 
         self.noise = TemporalNoise(noise_channels, filters_per_channel, min_period, max_period)
         self.noise_channels = noise_channels
@@ -127,27 +150,23 @@ class Generator(nn.Module):
         self.register_buffer("w_filter", torch.tensor(kaiser, dtype=torch.float32), persistent=False)
         self.w_half_taps = w_filter_taps // 2
 
-        # Spatial plan: each per-frame block doubles (the temporal part ends at 1/4 of H×W, as in the
-        # original's 9×16 of 36×64); the temporal blocks do the remaining doublings, latest first.
-        self.sizes = spatial_plan(height, width, max_base)
-        doublings = len(self.sizes) - 1
-        f_ups = min(len(fch), doublings)
-        t_ups = doublings - f_ups
-        if t_ups > self.levels:
-            raise VgtrajError(f"{height}x{width} needs {doublings} doublings; raise max_base (now {max_base})")
-        targets = iter(self.sizes[1:])
-        t_sizes = [next(targets) if k >= self.levels - t_ups else None for k in range(self.levels)]
-        f_sizes = [next(targets) if k >= len(fch) - f_ups else None for k in range(len(fch))]
+        ups = [("T", k) for k in sorted(temporal_up)] + [("F", k) for k in sorted(frame_up)]
+        if any(not 0 <= k < (self.levels if kind == "T" else len(fch)) for kind, k in ups):
+            raise VgtrajError(f"temporal_up {temporal_up} / frame_up {frame_up} name blocks that do not exist")
+        self.sizes = spatial_plan(height, width, len(ups))
+        targets = dict(zip(ups, self.sizes[1:]))
 
-        self.const = nn.Parameter(torch.randn(ch[0], *self.sizes[0]))
-        self.project = EqLinear(w_dim, ch[0])
-        cins = [ch[0]] + ch[:-1]
+        self.const = nn.Parameter(torch.randn(cin0, *self.sizes[0]))
+        self.project = EqLinear(w_dim, cin0)
+        block = dict(w_dim=w_dim, clamp=clamp, magnitude_beta=magnitude_beta)
         self.temporal_blocks = nn.ModuleList(
-            TemporalBlock(a, b, w_dim, 3, size) for a, b, size in zip(cins, ch, t_sizes))
-        fcins = [ch[-1]] + fch[:-1]
+            SynthesisBlock(a, b, kt=3, size=targets.get(("T", k)), **block)
+            for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
         self.frame_blocks = nn.ModuleList(
-            TemporalBlock(a, b, w_dim, 1, size) for a, b, size in zip(fcins, fch, f_sizes))
-        self.to_rgb = ModConv3d(fch[-1], 3, w_dim, (1, 1, 1), demodulate=False, activation="linear")
+            SynthesisBlock(a, b, kt=1, size=targets.get(("F", k)), **block)
+            for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
+        self.to_rgb = ModConv3d(fch[-1], 3, w_dim, (1, 1, 1), demodulate=False, activation="linear",
+                                magnitude_beta=magnitude_beta)
 
         # Noise bookkeeping: noise index = frame + pad_left; the right margin depends on T mod stride.
         self._pad_left = -self._w_plan(self.temporal_stride)[0][0][0] + (self.noise.length - 1) // 2
@@ -208,6 +227,7 @@ class Generator(nn.Module):
         top = self.levels - 1
         w_top = w_at(top, *blocks[top])
         x = self.const[None, :, None] + self.project(w_top.transpose(1, 2)).transpose(1, 2)[..., None, None]
+        x = x * SQRT_HALF
         for k, block in enumerate(self.temporal_blocks):
             j = top - k
             lo, hi = blocks[j]
@@ -217,10 +237,11 @@ class Generator(nn.Module):
                 nlo, nhi = blocks[j - 1]
                 first = (nlo - (lo + 2 * 2**j)) // half
                 x = upsample_time_linear(x)[:, :, first: first + (nhi - nlo) // half + 1]
+            x = block.finish(x)
         w_frames = w_at(0, start, start + num_frames - 1)
         for block in self.frame_blocks:
-            x = block(x, w_frames)
-        return self.to_rgb(x, w_frames) * self.rgb_gain
+            x = block.finish(block(x, w_frames))
+        return self.to_rgb(x, w_frames) * self.rgb_gain + self.rgb_offset.to(x.dtype)[None, :, None, None, None]
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         """z [B, noise_channels, T + num_extra_noise_frames] → video [B, 3, T, H, W]."""

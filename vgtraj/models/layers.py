@@ -102,19 +102,31 @@ class ModConv3d(nn.Module):
     """
 
     def __init__(self, in_channels: int, out_channels: int, w_dim: int, kernel: tuple[int, int, int],
-                 demodulate: bool = True, activation: str = "lrelu"):
+                 demodulate: bool = True, activation: str = "lrelu", bias: bool = True,
+                 magnitude_beta: float | None = 0.999):
         super().__init__()
         self.affine = EqLinear(w_dim, in_channels, bias_init=1.0)
         self.weight = nn.Parameter(torch.randn(out_channels, in_channels, *kernel))
-        self.bias = nn.Parameter(torch.zeros(out_channels))
+        self.bias = nn.Parameter(torch.zeros(out_channels)) if bias else None
         self.weight_gain = 1.0 / math.sqrt(in_channels * math.prod(kernel))
         self.kernel = kernel
         self.demodulate = demodulate
         self.activation = activation
+        # Input normalised by a running mean of its square (as the reference): keeps every layer's input
+        # at unit magnitude whatever the previous layers drift to. Updated in training mode only, so
+        # G_ema and generation see a fixed scale (and chunked synthesis stays exact).
+        self.magnitude_beta = magnitude_beta
+        if magnitude_beta is not None:
+            self.register_buffer("magnitude_ema", torch.ones(()))
 
     def forward(self, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
         """x [B,Cin,T,H,W], w [B,w_dim,T] (aligned with x) → [B,Cout,T-kt+1,H,W]."""
         kt, kh, kw = self.kernel
+        if self.magnitude_beta is not None:
+            if self.training:
+                with torch.no_grad():
+                    self.magnitude_ema.lerp_(x.detach().float().square().mean(), 1.0 - self.magnitude_beta)
+            x = x * self.magnitude_ema.rsqrt().to(x.dtype)
         styles = self.affine(w.transpose(1, 2)).transpose(1, 2)  # [B,Cin,T]
         weight = self.weight * self.weight_gain
         y = F.conv3d(conv_layout(x * styles[..., None, None], self.training), weight, padding=(0, kh // 2, kw // 2))
@@ -124,7 +136,8 @@ class ModConv3d(nn.Module):
             wsq = weight.float().square().sum(dim=(2, 3, 4))  # [Cout,Cin]
             demod = torch.rsqrt(torch.einsum("oi,bit->bot", wsq, s_out.float().square()) + 1e-8)
             y = y * demod.to(y.dtype)[..., None, None]
-        y = y + self.bias.to(y.dtype)[None, :, None, None, None]
+        if self.bias is not None:
+            y = y + self.bias.to(y.dtype)[None, :, None, None, None]
         return activate(y, self.activation)
 
 

@@ -46,6 +46,40 @@ def register(commands, bench) -> None:
     _preset_args(btrain)
     btrain.set_defaults(func=_bench_train)
 
+    bcap = bench.add_parser(
+        "capacity", help="can the preset's G memorise a few clips? supervised L2 fit, no D (JSON)",
+        description="Fit G(z_i) -> clip_i by L2 for a few fixed clips through the preset's own Generator. "
+        "ratio = loss / loss of the per-pixel mean; a preset is worth GAN time only if ratio <= 0.5.")
+    bcap.add_argument("--config", required=True, help="training preset YAML or name (conf/train/NAME.yaml)")
+    bcap.add_argument("--clips", type=int, default=4, help="clips to memorise")
+    bcap.add_argument("--steps", type=int, default=300, help="Adam steps")
+    bcap.add_argument("--shards", default=None, help="take the first clips of these shards (default: toy traffic)")
+    bcap.add_argument("--raster", default="paper", help="raster preset of the toy traffic clips (without --shards)")
+    bcap.add_argument("--frames", type=int, default=None, help="frames per clip (default: the preset's data.clip_frames)")
+    bcap.add_argument("--lr", type=float, default=None, help="Adam lr (default: the preset's model.lr_g)")
+    bcap.add_argument("--seed", type=int, default=0, help="noise and toy-scene seed")
+    bcap.add_argument("--curve", type=int, default=0, help="also report the loss ratio every N steps")
+    bcap.add_argument("--width-mult", type=float, default=None, help="override the preset's model.width_mult")
+    bcap.add_argument("--json", action="store_true", help="(output is always JSON; accepted for symmetry)")
+    bcap.set_defaults(func=_bench_capacity)
+
+    blearn = bench.add_parser(
+        "learn", help="learnability probe: train the GAN on toy traffic, read its samples (JSON)",
+        description="Renders toy traffic (straight lanes, the ego, 1-3 moving cars) through the rasterizer into "
+        "DIR/real, trains the probe preset with `vgtraj train` into DIR/train, writes G_ema samples to "
+        "DIR/generated and compares their structure (ego, lanes, agents, diversity) with the real clips and "
+        "with the untrained generator's. A rerun resumes from DIR/train/checkpoints/last.ckpt.")
+    blearn.add_argument("--out", default="runs/learn", help="output folder")
+    blearn.add_argument("--iterations", type=int, default=None, help="training iterations (default: the preset's)")
+    blearn.add_argument("--minutes", type=float, default=None, help="also stop training after this many minutes")
+    blearn.add_argument("--config", default="probe", help="training preset")
+    blearn.add_argument("--raster", default="toy", help="raster preset of the toy clips")
+    blearn.add_argument("--clips", type=int, default=1024, help="toy clips to train on")
+    blearn.add_argument("--samples", type=int, default=64, help="clips read on each side")
+    blearn.add_argument("--seed", type=int, default=0, help="toy scenes and sampling seed")
+    blearn.add_argument("--json", action="store_true", help="(output is always JSON; accepted for symmetry)")
+    blearn.set_defaults(func=_bench_learn, accepts_extra=True)
+
 
 def _device_args(parser) -> None:
     parser.add_argument("--device", default="auto", help="auto (cuda if available), cpu, cuda, cuda:1 ...")
@@ -244,3 +278,62 @@ def _bench_train(args) -> int:
               "params_D": sum(p.numel() for p in model.D.parameters()), "source": args.config}
     print(json.dumps(result, sort_keys=True))
     return 0
+
+
+def _capacity_clips(args, frames: int):
+    """uint8 [N,T,H,W,3]: the first clips of --shards, or toy traffic through the rasterizer."""
+    import numpy as np
+
+    from vgtraj.errors import VgtrajError
+
+    if args.shards:
+        from vgtraj.shards import expand_shards, iter_clips
+
+        clips = []
+        for path in expand_shards(args.shards):
+            for clip in iter_clips(path):
+                if clip.num_frames >= frames:
+                    clips.append(clip.frames[:frames])
+                if len(clips) == args.clips:
+                    return np.stack(clips), clip.meta.get("fps", 10.0)
+        raise VgtrajError(f"{args.shards} holds fewer than {args.clips} clips of >= {frames} frames")
+    from vgtraj.raster.config import load_raster_config
+    from vgtraj.sources.toy import toy_clips
+
+    cfg = load_raster_config(args.raster)
+    return np.stack([c.frames for c in toy_clips(args.clips, cfg, frames, seed=args.seed)]), cfg.fps
+
+
+def _bench_capacity(args) -> int:
+    import yaml
+
+    from vgtraj.presets import preset_file
+    from vgtraj.training.capacity import fit_clips
+
+    path = str(preset_file("train", args.config))
+    with open(path) as f:
+        cfg = yaml.safe_load(f) or {}
+    frames = args.frames or int((cfg.get("data") or {}).get("clip_frames", 16))
+    clips, fps = _capacity_clips(args, frames)
+    args.height, args.width, args.fps, args.clip_frames = clips.shape[2], clips.shape[3], fps, frames
+    model, _ = model_from_preset(path, args)
+    h = model.hparams
+    result = fit_clips(model.G, clips, steps=args.steps, lr=args.lr or h.lr_g, betas=(h.beta1, h.beta2),
+                       seed=args.seed, log_every=args.curve)
+    result.update(source=args.config, data=args.shards or f"toy:{args.raster}",
+                  params_G=sum(p.numel() for p in model.G.parameters()),
+                  verdict=("worth GAN time" if result["passes"] else
+                           f"NOT worth GAN time: ratio {result['ratio']} > {result['pass_ratio']} after "
+                           f"{args.steps} steps (widen G or lower the raster scale)"))
+    print(json.dumps(result, sort_keys=True))
+    return 0
+
+
+def _bench_learn(args) -> int:
+    from vgtraj.training.probe import run_probe
+
+    result = run_probe(args.out, iterations=args.iterations, minutes=args.minutes, preset=args.config,
+                       raster=args.raster, clips=args.clips, samples=args.samples, seed=args.seed,
+                       extra=getattr(args, "extra", []))
+    print(json.dumps(result, sort_keys=True))
+    return 0 if result["learns_traffic"] else 1

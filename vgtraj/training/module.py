@@ -30,8 +30,11 @@ def build_generator(hparams) -> torch.nn.Module:
     from vgtraj.models import Generator
 
     raster = {**DEFAULT_RASTER, **(hparams.get("raster") or {})}
+    kwargs = dict(hparams.get("generator") or {})
+    background = (raster.get("palette") or {}).get("background", (255, 255, 255))
+    kwargs.setdefault("rgb_offset", tuple(float(c) / 127.5 - 1.0 for c in background))
     return Generator(height=int(raster["height"]), width=int(raster["width"]), width_mult=hparams["width_mult"],
-                     noise_channels=hparams["noise_channels"], **(hparams.get("generator") or {}))
+                     noise_channels=hparams["noise_channels"], **kwargs)
 
 
 def step_seed(seed: int, rank: int, iteration: int) -> int:
