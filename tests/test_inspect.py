@@ -121,3 +121,22 @@ def test_missing_empty_and_foreign_paths(tmp_path, capsys):
     rc, _, err = run(capsys, tmp_path / "empty.tfrecord")
     assert rc == 2 and "empty.tfrecord: empty file" in err[0]
     assert tfrecord.looks_like_tfrecord(b"") is False
+
+
+def test_skip_bad_survives_a_crafted_pickle_among_good_scenes(files):
+    """The dtype gadget that made numpy read attacker bytes as a pointer (SIGSEGV, ending the whole run)
+    is one skipped file now; run in a child so a crash fails the test instead of killing pytest."""
+    import subprocess
+    import sys
+
+    from test_hostile_pickles import GADGETS, P2, STOP
+
+    (files / "sd_crafted.pkl").write_bytes(P2 + GADGETS["object dtype with flags 0, read by scalar()"] + STOP)
+    code = "import sys; from vgtraj.cli import main; sys.exit(main(sys.argv[1:]))"
+    done = subprocess.run([sys.executable, "-c", code, "inspect", str(files), "--json", "--skip-bad"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, (done.returncode, done.stderr[-2000:])
+    assert len(done.stdout.splitlines()) == 3
+    err = done.stderr.splitlines()
+    assert any("sd_crafted.pkl: dtype 'O8' is not an admitted kind" in line for line in err), err
+    assert err[-1] == "vgtraj inspect: 3 scenarios read, 1 bad files/records skipped"

@@ -24,12 +24,15 @@ choosing). So this loader never lets numpy see untrusted state:
   types, OrderedDicts given attributes, and anything that is not data (a constructor smuggled in as
   a value). What comes back holds only builtin containers and scalars, numpy arrays and scalars.
 * **Memory.** CPython's C unpickler grows its memo to twice any index a PUT names, zero-filled:
-  13 bytes can make it write 16 GiB. With the C engine the load therefore runs under a temporary
-  ``RLIMIT_DATA`` cap of what the process holds plus ``256 MiB + 64 x file size``, so a hostile index
-  or length ends as a MemoryError (an InputError here) instead of exhausting the machine. Where that
-  cap cannot be set (not Linux), or where ``copyreg`` extension codes are registered (EXT opcodes
-  could then reach a cached object without :func:`find_class`), the pure-Python engine runs instead:
-  its memo is a dict, indices past the file's size are refused, and so are EXT opcodes (~3x slower).
+  a 9-byte pickle can make it write 16 GiB. With the C engine the load therefore runs under a
+  temporary ``RLIMIT_DATA`` cap of what the process holds plus ``256 MiB + 64 x file size``, so a
+  hostile index or length ends as a MemoryError (an InputError here) instead of exhausting the
+  machine. The cap is process-wide while one file loads: another thread allocating past it in that
+  window gets a MemoryError too (vgtraj loads scenes from one thread). Where the cap cannot be set
+  (not Linux), or where ``copyreg`` extension codes are registered (EXT opcodes could then reach a
+  cached object without :func:`find_class`), the pure-Python engine runs instead: its memo is a dict,
+  indices past the file's size are refused, and so are EXT opcodes (~3x slower than the C engine,
+  which is itself ~2.5x slower than an unchecked ``pickle.load``).
 
 Every refusal, truncation or oddity becomes one :class:`~vgtraj.errors.InputError` naming the file.
 Time is bounded by the file's size except for one known case: many integer dict keys crafted to
