@@ -127,6 +127,16 @@ def _read(reader: str, path: str):
         from vgtraj.training.generate import generator_from_checkpoint
 
         return repr(generator_from_checkpoint(path, torch.device("cpu"))[1:])
+    if reader == "selftest":  # proves the harness: path names what the case does
+        import time
+
+        if path == "segfault":
+            os.kill(os.getpid(), signal.SIGSEGV)
+        if path == "hang":
+            time.sleep(600)
+        if path == "leak":
+            raise KeyError("not an InputError")
+        return "ok"
     raise ValueError(f"unknown reader {reader}")
 
 

@@ -67,3 +67,10 @@ def test_damaged_inputs_end_in_success_or_one_named_error(tmp_path):
     assert not bad, (counts, bad[:5])
     assert counts.get("error", 0) > len(cases) // 4  # the damage was real: most cases are refused, not ignored
     print(f"{len(cases)} fuzz cases: {counts}")
+
+
+def test_the_harness_reports_crashes_hangs_and_leaks_per_case():
+    cases = [{"reader": "selftest", "path": p} for p in ("ok", "segfault", "ok", "hang", "leak", "ok")]
+    results = run_cases(cases, timeout_s=5)
+    assert [r["outcome"] for r in results] == ["ok", "crash", "ok", "timeout", "leak", "ok"]
+    assert results[1]["message"] == "signal SIGSEGV" and results[4]["type"] == "KeyError"

@@ -161,6 +161,21 @@ GADGETS: dict[str, bytes] = {
     "bytearray(2**30) (1 GiB, zero-filled)": glob("builtins", "bytearray") + tup(num(2**30)) + REDUCE,
     "bytes(2**30) through NEWOBJ": glob("builtins", "bytes") + tup(num(2**30)) + b"\x81",
     "str() of a placeholder (address leak)": glob("builtins", "str") + tup(reconstruct()) + REDUCE,
+    "numpy.ndarray called directly (10**9 elements)": glob("numpy", "ndarray") + tup(tup(num(10**9))) + REDUCE,
+    "OrderedDict called with a dtype": glob("collections", "OrderedDict") + tup(F8) + REDUCE,
+    "builtins.int of a 5000-digit string": glob("builtins", "int") + tup(text("9" * 5000)) + REDUCE,
+    "__builtin__.long of a 5000-digit string": glob("__builtin__", "long") + tup(text("9" * 5000)) + REDUCE,
+    "builtins.float of an array": glob("builtins", "float") + tup(array(tup(num(1)), F8, raw(b"\0" * 8))) + REDUCE,
+    "builtins.complex of a dtype": glob("builtins", "complex") + tup(F8) + REDUCE,
+    "builtins.bool of an array (truth value of numpy data)": glob("builtins", "bool") + tup(
+        array(tup(num(2)), F8, raw(b"\0" * 16))) + REDUCE,
+    "builtins.list of the ndarray name": glob("builtins", "list") + tup(glob("numpy", "ndarray")) + REDUCE,
+    "builtins.tuple of a constructor": glob("builtins", "tuple") + tup(glob(MC, "scalar")) + REDUCE,
+    "builtins.dict of an array": glob("builtins", "dict") + tup(array(tup(num(1)), F8, raw(b"\0" * 8))) + REDUCE,
+    "builtins.set of a list holding an array": glob("builtins", "set") + tup(
+        EMPTY_LIST + array(tup(num(1)), F8, raw(b"\0" * 8)) + APPEND) + REDUCE,
+    "builtins.frozenset of a list holding a dtype": glob("builtins", "frozenset") + tup(EMPTY_LIST + F8 + APPEND) + REDUCE,
+    "a constructor smuggled in as a value": EMPTY_LIST + glob(MC, "_reconstruct") + APPEND,
     "a global outside the list (numpy.frombuffer)": glob("numpy", "frombuffer") + tup(raw(POINTER)) + REDUCE,
     "a dotted attribute of an admitted global": (b"\x80\x04" + b"\x8c\x05numpy" + b"\x8c\x12dtype.__setstate__" + b"\x93"),
     # -- the unpickler itself: memo, lengths, containers
