@@ -145,6 +145,7 @@ def bench_raster(config: RasterConfig, scenes=None, runs: int = 5, codecs: bool 
                                                 for s in samples), 1),
         "frame_bytes_per_clip": round(statistics.mean(frame_bytes), 1),
         "config": config.name,
+        "load_average": [round(v, 2) for v in os.getloadavg()],  # 1/5/15 min: how shared the machine was
         **({"codecs": compare_codecs(last, runs)} if codecs else {}),
     }
 
