@@ -85,6 +85,14 @@ def frombuffer(data: bytes, dt: bytes, shape: bytes, order="C") -> bytes:
     return glob(NUM, "_frombuffer") + tup(data, dt, shape, text(order)) + REDUCE
 
 
+def shared_tuple_bomb(levels: int = 5, width: int = 1000) -> bytes:
+    """A tuple whose repr would be width**levels items long, in a few kB (each level memo-shared)."""
+    t = (1,)
+    for _ in range(levels):
+        t = (t,) * width
+    return pickle.dumps(t, protocol=2)[2:-1]  # opcodes only: no header, no STOP
+
+
 def nested_lists(depth: int) -> bytes:
     return EMPTY_LIST * depth + APPEND * (depth - 1)
 
@@ -115,6 +123,8 @@ GADGETS: dict[str, bytes] = {
                                             raw(b"\0" * 8)),
     "dtype BUILT twice (honest object, then flags 0)": scalar(OBJ + tup(*plain_state("|", flags=0)) + BUILD,
                                                              raw(POINTER)),
+    "dtype state that is a shared-tuple bomb (repr of 10**15 items)": scalar(
+        glob("numpy", "dtype") + tup(text("f8"), FALSE, TRUE) + REDUCE + shared_tuple_bomb() + BUILD, raw(b"\0" * 8)),
     "float dtype claiming object flags (63)": array(tup(num(1)), dtype("f8", *plain_state(flags=63)), raw(b"\0" * 8)),
     "one-byte dtype given a byte order": array(tup(num(1)), dtype("i1", *plain_state("<")), raw(b"\0")),
     "dtype BUILT twice (same honest state)": scalar(F8 + tup(*plain_state()) + BUILD, raw(b"\0" * 8)),

@@ -48,6 +48,7 @@ import math
 import os
 import pickle
 import re
+import reprlib
 import sys
 from contextlib import contextmanager
 from types import NoneType
@@ -75,7 +76,7 @@ _ENDIANS = ("<", ">", "|")
 
 def _base_dtype(typestring) -> np.dtype:
     if type(typestring) is not str or not _TYPESTRING.fullmatch(typestring):
-        raise Refused(f"dtype {typestring!r} is not an admitted kind (bool, int, uint, float, complex, "
+        raise Refused(f"dtype {_brief(typestring)} is not an admitted kind (bool, int, uint, float, complex, "
                       "fixed-width bytes or unicode)")
     try:
         d = np.dtype(typestring)
@@ -325,9 +326,13 @@ def _admitted() -> dict[tuple[str, str], object]:
 ADMITTED = _admitted()
 
 
+_REPR = reprlib.Repr()  # bounded work: a crafted state of shared tuples would repr to gigabytes
+_REPR.maxlevel, _REPR.maxtuple, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 9, 4, 4, 40, 40
+
+
 def _brief(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+    text = _REPR.repr(value)
+    return text if len(text) <= 120 else text[:117] + "..."
 
 
 # -------------------------------------------------------------------------------------- unpicklers
