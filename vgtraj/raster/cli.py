@@ -28,7 +28,9 @@ def register(commands, bench) -> None:
     p.add_argument("--part", default="0/1",
                    help="i/n with 0 <= i < n: build the i-th of n slices of the input files into the same --out "
                         "(e.g. $SLURM_ARRAY_TASK_ID/$N); the last part to finish writes manifest.json (default 0/1)")
-    p.add_argument("--clips-per-shard", type=int, default=64, help="clips per shard (default 64)")
+    p.add_argument("--clips-per-shard", type=int, default=64,
+                   help="at most this many clips per shard, cut between scenes where possible and never between "
+                        "a window and its repeats (default 64)")
     p.add_argument("--seed", type=int, default=0, help="seed for turn sampling and agent colours")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_rasterize)
