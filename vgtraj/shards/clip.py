@@ -58,6 +58,7 @@ def _get_frames(clip: Clip) -> np.ndarray:
     rgb = clip.__dict__.get("_frames")
     if rgb is None and clip.indexed is not None:
         rgb = clip.__dict__["_frames"] = palette_to_rgb(*clip.indexed)
+        rgb.flags.writeable = False  # made from the labels, which the writer stores: edit a copy instead
     return rgb
 
 
@@ -73,6 +74,8 @@ def palette_to_rgb(labels: np.ndarray, palette: np.ndarray) -> np.ndarray:
 
 
 def _set_frames(clip: Clip, value) -> None:
+    if value is not None and "indexed" in clip.__dict__:  # new frames replace the labels (not in __init__)
+        clip.indexed = None
     clip.__dict__["_frames"] = value
 
 
