@@ -305,3 +305,20 @@ def test_one_process_build_reads_each_scene_once(tmp_path, monkeypatch):
     assert once["counts"] == twice["counts"]
     a, b = clips_by_key(tmp_path / "once"), clips_by_key(tmp_path / "twice")
     assert list(a) == list(b) and all((a[k].frames == b[k].frames).all() and a[k].meta == b[k].meta for k in a)
+
+
+def test_rendered_clip_frames_come_from_its_labels_and_edits_are_not_lost(tmp_path):
+    sc = make_scene(seconds=2.0, others=[(6.0, 0.0, 0.0, 4.0, 2.0)])
+    clip = SceneRenderer(sc, CFG).render(0, 10, seed=1)
+    labels, palette = clip.indexed
+    assert (clip.num_frames, clip.height, clip.width) == labels.shape == (10, 96, 54)
+    np.testing.assert_array_equal(clip.frames, palette[labels])
+    with pytest.raises(ValueError, match="read-only"):
+        clip.frames[0, 0, 0] = 0  # edits go to a copy ...
+    edited = clip.frames.copy()
+    edited[:, :4] = [255, 0, 0]
+    clip.frames = edited  # ... which replaces the labels
+    assert clip.indexed is None
+    write_shard(tmp_path / "x.tar", [clip])
+    (back,) = iter_clips(tmp_path / "x.tar")
+    np.testing.assert_array_equal(back.frames, edited)
