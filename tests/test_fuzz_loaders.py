@@ -71,6 +71,6 @@ def test_damaged_inputs_end_in_success_or_one_named_error(tmp_path):
 
 def test_the_harness_reports_crashes_hangs_and_leaks_per_case():
     cases = [{"reader": "selftest", "path": p} for p in ("ok", "segfault", "ok", "hang", "leak", "ok")]
-    results = run_cases(cases, timeout_s=5)
+    results = run_cases(cases, timeout_s=3)
     assert [r["outcome"] for r in results] == ["ok", "crash", "ok", "timeout", "leak", "ok"]
     assert results[1]["message"] == "signal SIGSEGV" and results[4]["type"] == "KeyError"
