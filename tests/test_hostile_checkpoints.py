@@ -63,11 +63,14 @@ def cases(marker):
     """name -> (make the file's bytes, expected part of the message)."""
     return {
         "os.system inside the checkpoint": (lambda: _saved(_checkpoint(extra=_Payload(marker))),
-                                            "not a readable checkpoint: Weights only load failed"),
-        "os.system in a legacy (non-zip) pickle": (lambda: pickle.dumps({"x": _Payload(marker)}),
-                                                   "not a readable checkpoint"),
+                                            "not a readable checkpoint: refused global posix.system"),
+        "os.system in a legacy (non-zip) pickle": (lambda: pickle.dumps({"x": _Payload(marker)}, protocol=2),
+                                                   "not a readable checkpoint: refused global posix.system"),
+        "os.system in a protocol-4 legacy pickle": (lambda: pickle.dumps({"x": _Payload(marker)}, protocol=4),
+                                                    "not a readable checkpoint: Unsupported operand"),
         "numpy object dtype with flags 0": (lambda: _with_data_pkl(
-            P2 + GADGETS["object dtype with flags 0, read by scalar()"] + STOP), "not a readable checkpoint"),
+            P2 + GADGETS["object dtype with flags 0, read by scalar()"] + STOP),
+            "not a readable checkpoint: refused global numpy.core.multiarray.scalar"),
         "memo index 2**27": (lambda: _with_data_pkl(P2 + GADGETS["memo index 2**27 (LONG_BINPUT: 2 GiB memo)"] + STOP),
                              "holds no vgtraj VideoGAN"),
         "a pickle of None": (lambda: _with_data_pkl(P2 + b"N" + STOP), "holds no vgtraj VideoGAN"),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import statistics
 import time
 from pathlib import Path
@@ -37,7 +38,12 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for truncated / foreign files
-        raise InputError(path, f"not a readable checkpoint: {str(exc).splitlines()[0]}") from None
+        text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))  # torch's message is long, with terminal escapes
+        refused = re.search(r"GLOBAL (\S+)", text)  # weights_only's refusal, named
+        lines = [line.strip() for line in text.splitlines() if line.strip()] or [type(exc).__name__]
+        detail = (f"refused global {refused.group(1)} (not a tensor or plain container)" if refused
+                  else next((line for line in lines if line.startswith("Unsupported")), lines[0]))
+        raise InputError(path, f"not a readable checkpoint: {detail[:300]}") from None
     state = ckpt.get("state_dict") if isinstance(ckpt, dict) else None
     if (not isinstance(state, dict) or not isinstance(ckpt.get("hyper_parameters"), dict)
             or not any(isinstance(k, str) and k.startswith("G_ema.") for k in state)):
