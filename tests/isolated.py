@@ -68,7 +68,8 @@ def mutate(data: bytes, seed: int) -> bytes:
 def derive(base: str, seed: int, mode: str = "bytes") -> bytes:
     """The damaged file of one fuzz case. ``bytes``: :func:`mutate` the whole file. ``record``: mutate
     one TFRecord payload and frame it again with valid CRCs (reaches the protobuf parser). ``member``:
-    mutate one tar member and rebuild a valid tar (reaches the PNG, JSON and npz decoders)."""
+    mutate one tar member and rebuild a valid tar (reaches the PNG, JSON and npz decoders). ``object``:
+    replace values inside a (trusted, test-made) scene pickle with odd ones (reaches the scene mapping)."""
     with open(base, "rb") as f:
         data = f.read()
     if mode == "bytes":
@@ -94,6 +95,29 @@ def derive(base: str, seed: int, mode: str = "bytes") -> bytes:
                 info.size = len(body)
                 tar.addfile(info, io.BytesIO(body))
         return out.getvalue()
+    if mode == "object":  # a well-formed pickle whose scene holds a wrong value somewhere (the base is ours)
+        import pickle
+
+        import numpy as np
+
+        scene = pickle.loads(data)
+        rng = random.Random(seed)
+        odd = [None, "", "x" * 10, 0, -1, 2**64, 1e308, float("nan"), True, b"raw", [], {}, (), [[1.0, 2.0], [3.0]],
+               {"a": [1]}, np.zeros(0), np.zeros((3, 3)), np.array(["a", "b"]), np.ones(5, bool), np.float32(2.5),
+               np.zeros((2, 2, 2)), [None] * 3, {"type": "LANE_X"}]
+        for _ in range(rng.choice((1, 1, 2, 4))):
+            node, key = scene, None
+            for _ in range(rng.randrange(1, 6)):  # walk down to a random container
+                keys = list(node) if isinstance(node, dict) else list(range(len(node))) if isinstance(node, list) else []
+                if not keys:
+                    break
+                key = rng.choice(keys)
+                if not isinstance(node[key], (dict, list)) or rng.random() < 0.3:
+                    break
+                node = node[key]
+            if key is not None and isinstance(node, (dict, list)):
+                node[key] = rng.choice(odd)
+        return pickle.dumps(scene, protocol=4)
     raise ValueError(f"unknown mode {mode}")
 
 

@@ -1,7 +1,8 @@
 """Seeded fuzzing of every reader of outside data: damaged scene pickles (the shared real scenes when
 VGTRAJ_REAL_DATA is set, and pickles made here by the ScenarioNet writer in protocols 2, 4 and 5),
 WOMD TFRecords (raw damage, and damaged payloads framed again with valid CRCs so protobuf parsing is
-reached) and shard tars (raw damage, and damaged members inside a valid tar).
+reached), shard tars (raw damage, and damaged members inside a valid tar), and well-formed scene pickles
+holding odd values where the mapping expects arrays, ids and dicts.
 
 Each case runs in a child process (many per child) under a memory cap; it must end in success or in
 one InputError naming the file. A signal death, a hang, any other exception or a peak-RSS growth of
@@ -36,6 +37,7 @@ def _bases(tmp_path: Path) -> list[tuple[str, str, str, int]]:
         d["metadata"]["extra"] = {"scalar": np.float32(1.5), "names": np.array(["a", "bc"]), "flags": np.ones(3, bool)}
         path.write_bytes(pickle.dumps(d, protocol=protocol))
         bases.append(("scenarionet", str(path), "bytes", 60))
+    bases.append(("scenarionet", str(tmp_path / "sd_synthetic_p4.pkl"), "object", 80))
     real = os.environ.get("VGTRAJ_REAL_DATA")
     if real and Path(real).is_dir():
         for name in ("waymo_2a1e44d405a6833f.pkl", "nuscenes_scene-1077.pkl"):
