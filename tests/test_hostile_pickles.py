@@ -186,6 +186,11 @@ GADGETS: dict[str, bytes] = {
         EMPTY_LIST + array(tup(num(1)), F8, raw(b"\0" * 8)) + APPEND) + REDUCE,
     "builtins.frozenset of a list holding a dtype": glob("builtins", "frozenset") + tup(EMPTY_LIST + F8 + APPEND) + REDUCE,
     "a constructor smuggled in as a value": EMPTY_LIST + glob(MC, "_reconstruct") + APPEND,
+    "BUILD rebinding an admitted constructor's function": glob("numpy._core.multiarray", "_reconstruct") + tup(
+        NONE, EMPTY_DICT + text("fn") + glob("builtins", "int") + SETITEM) + BUILD,
+    "BUILD rebinding an admitted builtin's type": glob("builtins", "set") + tup(
+        NONE, EMPTY_DICT + text("type") + glob("builtins", "int") + SETITEM) + BUILD,
+    "BUILD on the ndarray name": glob("numpy", "ndarray") + tup(NONE, EMPTY_DICT + text("x") + num(1) + SETITEM) + BUILD,
     "a global outside the list (numpy.frombuffer)": glob("numpy", "frombuffer") + tup(raw(POINTER)) + REDUCE,
     "a dotted attribute of an admitted global": (b"\x80\x04" + b"\x8c\x05numpy" + b"\x8c\x12dtype.__setstate__" + b"\x93"),
     # -- the unpickler itself: memo, lengths, containers
@@ -285,3 +290,18 @@ def test_memo_shared_scene_is_refused_in_bounded_memory(scene_outcomes, name):
     result = results[name]
     assert result["outcome"] == "error" and result["message"].startswith(paths[name] + ": "), result
     assert result["rss_growth_mb"] < 300, result
+
+
+def test_a_hostile_file_cannot_change_how_later_files_load(tmp_path):
+    """The admitted globals are shared objects: a file that tries to rebind them is refused and the
+    next file, read by the same process, still loads (a poisoned table would break every later scene)."""
+    good = tmp_path / "good.pkl"
+    good.write_bytes(pickle.dumps({"ts": np.arange(3.0), "ids": {1, 2}}, protocol=2))  # numpy._core, builtins.set
+    assert b"numpy._core.multiarray\n_reconstruct" in good.read_bytes() and b"__builtin__\nset" in good.read_bytes()
+    cases = [{"reader": "pickle", "path": str(good)}]
+    for name in ("BUILD rebinding an admitted constructor's function", "BUILD rebinding an admitted builtin's type"):
+        path = tmp_path / f"poison{len(cases)}.pkl"
+        path.write_bytes(P2 + GADGETS[name] + STOP)
+        cases += [{"reader": "pickle", "path": str(path)}, {"reader": "pickle", "path": str(good)}]
+    results = run_cases(cases)
+    assert [r["outcome"] for r in results] == ["ok", "error", "ok", "error", "ok"], results

@@ -215,6 +215,9 @@ class _NdarrayName:
     def __repr__(self) -> str:
         return "<numpy.ndarray name>"
 
+    def __setstate__(self, state):
+        _refuse_build_on_global(self)
+
 
 _NDARRAY = _NdarrayName()
 
@@ -256,6 +259,9 @@ class _Builtin:
 
     def __repr__(self) -> str:
         return f"<builtin {self.name}>"
+
+    def __setstate__(self, state):
+        _refuse_build_on_global(self)
 
     def __call__(self, *args):
         if not all(type(a) in _PLAIN for a in args):
@@ -303,6 +309,15 @@ class _Constructor:
 
     def __repr__(self) -> str:
         return f"<{self.name} constructor>"
+
+    def __setstate__(self, state):
+        _refuse_build_on_global(self)
+
+
+def _refuse_build_on_global(obj):
+    """The objects :data:`ADMITTED` hands out are shared by every load: BUILD's slot state would rebind
+    their attributes (e.g. a constructor's function) for all later files, so it is refused."""
+    raise Refused(f"BUILD applied to the global {_brief(obj)}: a global takes no state")
 
 
 def _admitted() -> dict[tuple[str, str], object]:
