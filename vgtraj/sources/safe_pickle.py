@@ -9,7 +9,8 @@ choosing). So this loader never lets numpy see untrusted state:
 
 * **Names.** :func:`find_class` knows the table :data:`ADMITTED` and nothing else. Every entry is
   a constructor of this module that checks its arguments, never numpy's or the standard library's
-  own callable (none of them is a class, so NEWOBJ cannot call ``__new__`` on them either).
+  own callable (none of them is a class, so NEWOBJ cannot call ``__new__`` on them either; they are
+  shared by every load, so they refuse BUILD, which could otherwise rebind their attributes).
 * **State.** While the pickle runs, no numpy object exists. ``numpy.dtype(...)`` and
   ``_reconstruct(...)`` give inert placeholders; their ``__setstate__`` accepts exactly the one
   state numpy itself writes and refuses anything else (a second BUILD included). Dtypes are made by
