@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
-# `make bench-gpu`: the full-width model on a GPU in a few minutes. Generation of one clip of 15 s,
+# `make bench-gpu`: the full-width model on a GPU in about 14 minutes. Generation of one clip of 15 s,
 # 2 min and 200 s (fp32 and bf16; paper anchors on an A100: ~20 ms / 15 s, ~150 ms / 2 min), then
-# training throughput (clips/s) at the paper's 128-frame windows, batch 8 per GPU. JSON lines go to
-# OUT/generate.jsonl and OUT/train.jsonl, a summary table to stdout.
+# training throughput (clips/s) at the paper's 128-frame windows, batch 8 per GPU, then two learning
+# runs through `vgtraj bench learn`: the probe preset (toy traffic at 32x18) and LEARN_MINUTES (8) of
+# the paper preset itself on toy traffic at 96x54 (iterations/s, structural read, sample GIFs under
+# OUT/learn_*/train/samples). JSON lines go to OUT/generate.jsonl, OUT/train.jsonl, OUT/learn.jsonl.
 #   scripts/bench_gpu.sh [OUT]            env: PRESET (conf/train/paper.yaml), DEVICE (cuda),
-#                                         WIDTH_MULT, CLIP_FRAMES, BATCH, RUNS (5), STEPS (10)
+#                                         WIDTH_MULT, CLIP_FRAMES, BATCH, RUNS (5), STEPS (10),
+#                                         LEARN_MINUTES (8; 0 skips both learning runs)
 # CPU check of the script itself: DEVICE=cpu WIDTH_MULT=0.03125 CLIP_FRAMES=16 BATCH=2 RUNS=1 STEPS=2 scripts/bench_gpu.sh
 set -euo pipefail
 OUT=${1:-runs/bench_gpu}
@@ -13,9 +16,11 @@ PRESET=${PRESET:-conf/train/paper.yaml}
 DEVICE=${DEVICE:-cuda}
 RUNS=${RUNS:-5}
 STEPS=${STEPS:-10}
+LEARN_MINUTES=${LEARN_MINUTES:-8}
 mkdir -p "$OUT"
 : > "$OUT/generate.jsonl"
 : > "$OUT/train.jsonl"
+: > "$OUT/learn.jsonl"
 model=()
 [ -n "${WIDTH_MULT:-}" ] && model+=(--width-mult "$WIDTH_MULT")
 train=()
@@ -34,6 +39,14 @@ for precision in 32 bf16; do
     "${model[@]}" "${train[@]}" | tail -n 1 | tee -a "$OUT/train.jsonl"
 done
 
+if [ "$LEARN_MINUTES" != 0 ]; then
+  accel=(--trainer.accelerator "$([ "$DEVICE" = cpu ] && echo cpu || echo gpu)" --run.wandb false)
+  $VG bench learn --out "$OUT/learn_probe" --config probe --minutes 4 "${accel[@]}" \
+    | tail -n 1 | tee -a "$OUT/learn.jsonl" || true
+  $VG bench learn --out "$OUT/learn_paper" --config "$PRESET" --raster paper --clips 256 --samples 16 \
+    --minutes "$LEARN_MINUTES" --trainer.max_steps 100000 "${accel[@]}" | tail -n 1 | tee -a "$OUT/learn.jsonl" || true
+fi
+
 .venv/bin/python - "$OUT" <<'PY'
 import json, sys
 out = sys.argv[1]
@@ -46,4 +59,9 @@ for g in gen:
 for t in train:
     print(f"train {t['precision']}: {t['clips_per_s']:.2f} clips/s ({t['s_per_iteration']:.3f} s/iteration, "
           f"batch {t['batch']} x {t['frames']} frames, G {t['params_G'] / 1e6:.2f}M, D {t['params_D'] / 1e6:.2f}M)")
+for r in (json.loads(line) for line in open(f"{out}/learn.jsonl")):
+    g = r["generated"]
+    print(f"learn {r['preset']}: {r['iterations']} iterations in {r['train_seconds']:.0f} s "
+          f"({r['iterations'] / max(r['train_seconds'], 1e-9):.2f} it/s); ego {g['ego_present']:.2f}, "
+          f"lanes {g['lane_share']:.3f}, agents/frame {g['agents_per_frame']:.2f}, learns traffic: {r['learns_traffic']}")
 PY

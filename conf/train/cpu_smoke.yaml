@@ -27,3 +27,7 @@ run:
   checkpoint_every: 2
 samples:
   every: 2
+scene_eval:  # once, at the end: proves the learning-curve path (tracks from G_ema samples, report.html)
+  every: 4
+  num_clips: 2
+  seconds: 2.0

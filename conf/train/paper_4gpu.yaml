@@ -31,3 +31,9 @@ samples:
 fvd:
   every: 5000
   num_clips: 256
+# learning curves without I3D weights: tracks from 80 G_ema clips of 15 s vs the real ones (the paper's
+# 80-vs-120 protocol), the nine JSDs and the structural read to W&B and metrics.csv, report.html redrawn
+scene_eval:
+  every: 5000
+  num_clips: 80
+  seconds: 15.0

@@ -6,6 +6,10 @@ with the trivial answer, one per-pixel mean image sequence for every clip: ``rat
 mean_image_loss``. A generator that cannot get well below that (``ratio`` > 0.5) in a few hundred
 steps of clean L2 gradients will not learn traffic from a discriminator's far noisier ones in a few
 thousand, so a preset is worth GAN time only when it passes.
+
+Adam runs with momentum (β1 = 0.9) here, unlike the GAN recipe's β1 = 0, which is there to follow a
+moving discriminator; against a fixed target, β1 = 0 only adds noise (the probe preset's G at 32×18×16:
+ratio 1.37 after 150 steps with β1 = 0, 0.66 with β1 = 0.9, same lr).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ PASS_RATIO = 0.5
 
 
 def fit_clips(G: torch.nn.Module, clips: np.ndarray, steps: int = 300, lr: float = 0.003,
-              betas: tuple[float, float] = (0.0, 0.99), seed: int = 0, log_every: int = 0) -> dict:
+              betas: tuple[float, float] = (0.9, 0.99), seed: int = 0, log_every: int = 0) -> dict:
     """Fit ``G`` (trained in place) to uint8 clips ``[N,T,H,W,3]``; losses are in the [-1, 1] pixel scale."""
     target = torch.from_numpy(np.ascontiguousarray(clips)).permute(0, 4, 1, 2, 3).float() / 127.5 - 1.0
     n, _, t = target.shape[:3]

@@ -73,7 +73,7 @@ def register(commands, bench) -> None:
     blearn.add_argument("--iterations", type=int, default=None, help="training iterations (default: the preset's)")
     blearn.add_argument("--minutes", type=float, default=None, help="also stop training after this many minutes")
     blearn.add_argument("--config", default="probe", help="training preset")
-    blearn.add_argument("--raster", default="toy", help="raster preset of the toy clips")
+    blearn.add_argument("--raster", default="cpu", help="raster preset of the toy clips")
     blearn.add_argument("--clips", type=int, default=1024, help="toy clips to train on")
     blearn.add_argument("--samples", type=int, default=64, help="clips read on each side")
     blearn.add_argument("--seed", type=int, default=0, help="toy scenes and sampling seed")
@@ -96,11 +96,13 @@ def _preset_args(parser) -> None:
 
 
 # ------------------------------------------------------------------------------------------- train
-TRAIN_HELP = """Presets live in conf/train/ (cpu_smoke, demo, paper, paper_4gpu, paper_multinode).
+TRAIN_HELP = """Presets live in conf/train/ (cpu_smoke, demo, probe, paper, paper_4gpu, paper_multinode).
 trainer.max_steps counts training iterations (VideoGAN keeps global_step = G steps).
 Outputs under trainer.default_root_dir: checkpoints/last.ckpt + iter-*.ckpt, samples/*.gif, wandb/ (offline
 unless WANDB_MODE=online or WANDB_API_KEY is set; upload later with `wandb sync DIR/wandb/offline-run-*`),
-metrics.csv (every logged scalar), config.yaml (the resolved config). Resume with --ckpt_path DIR/checkpoints/last.ckpt."""
+metrics.csv (every logged scalar), config.yaml (the resolved config). Resume with --ckpt_path DIR/checkpoints/last.ckpt.
+Learning curves: scene_eval.every N extracts tracks from G_ema samples every N iterations and logs the nine
+JSDs and the structural read (eval/*) to W&B and metrics.csv; report.html in the run folder plots them."""
 
 
 def quiet_known_warnings() -> None:
@@ -118,6 +120,7 @@ def run_train(argv: list[str]) -> int:
 
     from lightning.pytorch.cli import LightningCLI
 
+    from vgtraj.metrics.callback import SceneStatsEval
     from vgtraj.training.callbacks import (
         FVDCallback,
         SamplePanel,
@@ -140,6 +143,7 @@ def run_train(argv: list[str]) -> int:
             parser.add_argument("--run.name", type=str | None, default=None, help="W&B run name")
             parser.add_lightning_class_args(SamplePanel, "samples")
             parser.add_lightning_class_args(FVDCallback, "fvd")
+            parser.add_lightning_class_args(SceneStatsEval, "scene_eval")
 
         def instantiate_trainer(self, **kwargs):
             run = self.config_init["run"]
@@ -318,8 +322,8 @@ def _bench_capacity(args) -> int:
     args.height, args.width, args.fps, args.clip_frames = clips.shape[2], clips.shape[3], fps, frames
     model, _ = model_from_preset(path, args)
     h = model.hparams
-    result = fit_clips(model.G, clips, steps=args.steps, lr=args.lr or h.lr_g, betas=(h.beta1, h.beta2),
-                       seed=args.seed, log_every=args.curve)
+    result = fit_clips(model.G, clips, steps=args.steps, lr=args.lr or h.lr_g, seed=args.seed,
+                       log_every=args.curve)
     result.update(source=args.config, data=args.shards or f"toy:{args.raster}",
                   params_G=sum(p.numel() for p in model.G.parameters()),
                   verdict=("worth GAN time" if result["passes"] else
