@@ -32,8 +32,9 @@ choosing). So this loader never lets numpy see untrusted state:
   window gets a MemoryError too (vgtraj loads scenes from one thread). Where the cap cannot be set
   (not Linux), or where ``copyreg`` extension codes are registered (EXT opcodes could then reach a
   cached object without :func:`find_class`), the pure-Python engine runs instead: its memo is a dict,
-  indices past the file's size are refused, and so are EXT opcodes (~3x slower than the C engine,
-  which is itself ~2.5x slower than an unchecked ``pickle.load``).
+  indices past the file's size are refused, and so are EXT opcodes (~4x slower than the C engine,
+  which is itself ~2x slower than an unchecked ``pickle.load``). Cyclic garbage collection is paused
+  during a load (tens of thousands of fresh containers, none of them garbage).
 
 Every refusal, truncation or oddity becomes one :class:`~vgtraj.errors.InputError` naming the file.
 Time is bounded by the file's size except for one known case: many integer dict keys crafted to
@@ -45,6 +46,7 @@ from __future__ import annotations
 import _compat_pickle
 import collections
 import copyreg
+import gc
 import math
 import os
 import pickle
@@ -164,6 +166,15 @@ def _built_dtype(value, what: str) -> np.dtype:
 # ------------------------------------------------------------------------------- arrays and scalars
 
 def _count(shape, what: str) -> int:
+    if type(shape) is tuple:  # fast paths for the 1-D and 2-D shapes scenes are made of
+        if len(shape) == 2:
+            a, b = shape
+            if type(a) is int and type(b) is int and 0 <= a < MAX_DIM and 0 <= b < MAX_DIM:
+                return a * b
+        elif len(shape) == 1:
+            a = shape[0]
+            if type(a) is int and 0 <= a < MAX_DIM:
+                return a
     ok = type(shape) is tuple and len(shape) <= MAX_NDIM
     for n in shape if ok else ():
         if type(n) is not int or not 0 <= n < MAX_DIM:
@@ -176,21 +187,25 @@ def _count(shape, what: str) -> int:
 
 def _from_bytes(data, dtype: np.dtype, shape, order: str, what: str) -> np.ndarray:
     """An array that owns a copy of ``data``, after checking that shape x itemsize is its length."""
-    if type(data) not in (bytes, bytearray):
+    if type(data) is not bytes and type(data) is not bytearray:
         raise Refused(f"{what} data is a {type(data).__name__}, not bytes")
     count = _count(shape, what)
     if count * dtype.itemsize != len(data):
         raise Refused(f"{what} of shape {shape} and dtype {dtype} needs {count * dtype.itemsize} bytes, "
                       f"the pickle gives {len(data)}")
-    if dtype.kind == "b" and data.translate(None, b"\x00\x01"):
+    kind = dtype.kind
+    if kind == "b" and data.translate(None, b"\x00\x01"):
         raise Refused(f"{what} of dtype bool holds bytes other than 0 and 1")
-    if dtype.kind == "U" and count:
+    if kind == "U" and count:
         points = np.frombuffer(data, np.dtype("u4").newbyteorder(dtype.byteorder if dtype.byteorder != "|" else "="))
         if points.max() > 0x10FFFF:
             raise Refused(f"{what} of dtype {dtype} holds a code point past U+10FFFF")
     if not count:
         return np.empty(shape, dtype, order=order)
-    return np.frombuffer(data, dtype, count).reshape(shape, order=order).copy(order=order)
+    # a read-only view of exactly len(data) bytes (checked above), then a copy that owns writable memory
+    if order == "C":
+        return np.ndarray(shape, dtype, data).copy()
+    return np.ndarray(shape, dtype, data, order=order).copy(order=order)
 
 
 class _Array(_Placeholder):
@@ -205,7 +220,9 @@ class _Array(_Placeholder):
         version, shape, dtype, fortran, data = state
         if type(version) is not int or version != 1 or type(fortran) is not bool:
             raise Refused(f"numpy array state version {version!r} / fortran flag {fortran!r} is not numpy's (1, bool)")
-        self.value = _from_bytes(data, _built_dtype(dtype, "array"), shape, "F" if fortran else "C", "array")
+        d = dtype.value if type(dtype) is _Dtype else None  # the usual case without a call
+        self.value = _from_bytes(data, d if d is not None else _built_dtype(dtype, "array"), shape,
+                                 "F" if fortran else "C", "array")
 
 
 class _NdarrayName:
@@ -298,15 +315,20 @@ def _latin1(text, encoding):
 
 
 class _Constructor:
-    """An admitted global as the pickle sees it: a callable with a name and no address in its repr."""
+    """An admitted global as the pickle sees it: a callable with a name and no address in its repr.
 
-    __slots__ = ("name", "fn")
+    Calling it calls ``fn`` directly (a static ``__call__`` of a subclass made for it): REDUCE runs this
+    once per array, so the extra Python frame of a forwarding ``__call__`` shows in load times.
+    """
+
+    __slots__ = ("name",)
+
+    def __new__(cls, name: str, fn):
+        made = type(f"_Constructor[{name}]", (cls,), {"__slots__": (), "__call__": staticmethod(fn)})
+        return object.__new__(made)
 
     def __init__(self, name: str, fn):
-        self.name, self.fn = name, fn
-
-    def __call__(self, *args):
-        return self.fn(*args)
+        self.name = name
 
     def __repr__(self) -> str:
         return f"<{self.name} constructor>"
@@ -437,12 +459,19 @@ def _data_cap(size: int):
 _ATOMS = frozenset({NoneType, bool, int, float, complex, str, bytes, bytearray})
 _DICTS = (dict, collections.defaultdict, collections.OrderedDict)
 _PLACEHOLDERS = frozenset({_Placeholder, _Dtype, _Array})
+_ON_PATH = object()  # in _resolve's ``done``: this container is being walked (met again = a cycle)
 
 
 def _resolve(root):
-    """``root`` with every placeholder replaced by its value; refuses what is not plain data."""
+    """``root`` with every placeholder replaced by its value; refuses what is not plain data.
+
+    Lists, tuples and sets whose members are all atoms (a polyline given as a list of floats) are
+    checked by one ``issuperset(map(type, ...))`` at C speed instead of member by member; a container
+    reached again through the memo is looked up in ``done``, not walked again. ``done`` also marks the
+    containers on the current path (``_ON_PATH``), which is how a cycle is found.
+    """
     done: dict[int, object] = {}
-    active: set[int] = set()
+    atoms_only = _ATOMS.issuperset
 
     def value(placeholder):
         if placeholder.value is None:
@@ -457,47 +486,59 @@ def _resolve(root):
         if t in _PLACEHOLDERS:
             return value(obj)
         key = id(obj)
-        if key in done:
-            return done[key]
-        if key in active:
-            raise Refused("a container contains itself (a cycle): scenario data has none")
+        prior = done.get(key)
+        if prior is not None:
+            if prior is _ON_PATH:
+                raise Refused("a container contains itself (a cycle): scenario data has none")
+            return prior
         if depth > MAX_DEPTH:
             raise Refused(f"containers nest deeper than {MAX_DEPTH} levels")
-        active.add(key)
+        done[key] = _ON_PATH
+        depth += 1
         out = obj
-        if t is list:
-            for i, v in enumerate(obj):
-                tv = type(v)
-                if tv in _PLACEHOLDERS:
-                    obj[i] = value(v)
-                elif tv not in _ATOMS and (new := fix(v, depth + 1)) is not v:
-                    obj[i] = new
-        elif t in _DICTS:
-            if t is collections.defaultdict and obj.default_factory not in _FACTORIES and obj.default_factory is not None:
-                raise Refused("a defaultdict's factory was replaced by BUILD with something not a builtin type")
-            if t is collections.OrderedDict and vars(obj):
-                raise Refused("an OrderedDict was given attributes by BUILD")
-            changed = []
+        if t is dict or t in _DICTS:
+            if t is not dict:
+                if t is collections.defaultdict and obj.default_factory not in _FACTORIES and obj.default_factory is not None:
+                    raise Refused("a defaultdict's factory was replaced by BUILD with something not a builtin type")
+                if t is collections.OrderedDict and vars(obj):
+                    raise Refused("an OrderedDict was given attributes by BUILD")
+            changed = None
             for k, v in obj.items():
                 if type(k) not in _ATOMS:
-                    fix(k, depth + 1)  # keys are hashable, so never placeholders: checked, not replaced
+                    fix(k, depth)  # keys are hashable, so never placeholders: checked, not replaced
                 tv = type(v)
+                if tv in _ATOMS:
+                    continue
                 if tv in _PLACEHOLDERS:
-                    changed.append((k, value(v)))
-                elif tv not in _ATOMS and (new := fix(v, depth + 1)) is not v:
+                    new = value(v)
+                elif (new := fix(v, depth)) is v:
+                    continue
+                if changed is None:
+                    changed = [(k, new)]
+                else:
                     changed.append((k, new))
-            for k, new in changed:  # after the loop: no dict changes while it is iterated
-                obj[k] = new
+            if changed:  # after the loop: no dict changes while it is iterated
+                for k, new in changed:
+                    obj[k] = new
+        elif t is list:
+            if not atoms_only(map(type, obj)):
+                for i, v in enumerate(obj):
+                    tv = type(v)
+                    if tv in _PLACEHOLDERS:
+                        obj[i] = value(v)
+                    elif tv not in _ATOMS and (new := fix(v, depth)) is not v:
+                        obj[i] = new
         elif t is tuple:
-            items = [fix(v, depth + 1) for v in obj]
-            if any(a is not b for a, b in zip(items, obj)):
-                out = tuple(items)
+            if not atoms_only(map(type, obj)):
+                items = [fix(v, depth) for v in obj]
+                if any(a is not b for a, b in zip(items, obj)):
+                    out = tuple(items)
         elif t is set or t is frozenset:
-            for v in obj:
-                fix(v, depth + 1)
+            if not atoms_only(map(type, obj)):
+                for v in obj:
+                    fix(v, depth)
         else:
             raise Refused(f"the pickle holds {_brief(obj)}, which is not data")
-        active.discard(key)
         done[key] = out
         return out
 
@@ -512,12 +553,13 @@ def load(path: str | os.PathLike, engine: str = "auto"):
     ``engine``: ``"auto"`` (C unpickler under a memory cap where possible), ``"c"`` or ``"python"``.
     """
     try:
-        with open(path, "rb") as stream:
-            size = os.fstat(stream.fileno()).st_size
-            with _data_cap(size) if engine != "python" else _no_cap() as capped:
-                use_c = engine == "c" or (engine == "auto" and capped and not copyreg._inverted_registry)
-                root = (_CUnpickler(stream) if use_c else _PyUnpickler(stream, size)).load()
-        return _resolve(root)
+        with _gc_paused():
+            with open(path, "rb") as stream:
+                size = os.fstat(stream.fileno()).st_size
+                with _data_cap(size) if engine != "python" else _no_cap() as capped:
+                    use_c = engine == "c" or (engine == "auto" and capped and not copyreg._inverted_registry)
+                    root = (_CUnpickler(stream) if use_c else _PyUnpickler(stream, size)).load()
+            return _resolve(root)
     except Refused as exc:
         raise InputError(path, str(exc)) from None
     except OSError as exc:
@@ -533,3 +575,19 @@ def load(path: str | os.PathLike, engine: str = "auto"):
 @contextmanager
 def _no_cap():
     yield False
+
+
+@contextmanager
+def _gc_paused():
+    """No cyclic garbage collection during one load. A scene pickle makes tens of thousands of
+    containers, none of them garbage, and each full collection the allocations set off walks them
+    all (and the rest of the heap) again. Garbage a hostile file could make meanwhile is bounded by its
+    size like everything else a load allocates (and by the memory cap with the C engine); it is
+    collected as usual once the load ends."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
