@@ -183,6 +183,14 @@ def test_presets_and_bad_config(tmp_path):
         load_config(bad)
 
 
+def test_presets_resolve_by_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # outside the checkout: the name must not depend on the working folder
+    assert asdict(load_config("dense", seed=3)) == asdict(load_config(QUICK.parent / "dense.yaml", seed=3))
+    assert asdict(load_config("quick")) == asdict(load_config(QUICK))
+    with pytest.raises(VgtrajError, match="no such sumo preset.*dense"):
+        load_config("denser")
+
+
 def test_cli_bad_preset_is_one_line(tmp_path, capsys):
     from vgtraj.cli import main
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from vgtraj.errors import InputError, VgtrajError
 from vgtraj.fileio import atomic_path
+from vgtraj.presets import preset_file
 from vgtraj.sources.sumo_scene import Window, pick_egos, scene_dict, summary_entry
 
 log = logging.getLogger(__name__)
@@ -120,11 +121,13 @@ def _merge(base: dict, over: dict, where: str, prefix: str = "") -> dict:
 
 
 def load_config(path=None, **overrides) -> SumoConfig:
-    """Defaults, then the YAML preset at ``path``, then non-None ``overrides`` (CLI flags)."""
+    """Defaults, then the preset ``path`` (a shipped name such as ``quick``, or a YAML path), then
+    non-None ``overrides`` (CLI flags)."""
     values = asdict(SumoConfig())
     if path is not None:
         import yaml
 
+        path = preset_file("sumo", path)
         try:
             data = yaml.safe_load(Path(path).read_text()) or {}
         except (OSError, yaml.YAMLError) as exc:

@@ -15,7 +15,7 @@ def register(commands, bench) -> None:
         "enough traffic. Writes sd_sumo_<id>.pkl plus dataset_summary.pkl / dataset_mapping.pkl into --out "
         "(a ScenarioNet database folder). Same seed -> identical scenes. Flags override the --config preset.")
     p.add_argument("--out", required=True, help="output folder (created if missing)")
-    p.add_argument("--config", default=None, help="preset YAML, e.g. conf/sumo/default.yaml (all knobs)")
+    p.add_argument("--config", default=None, help="preset name (default, dense, quick) or YAML path (all knobs)")
     p.add_argument("--networks", type=int, default=None, help="networks to generate (preset default 2)")
     p.add_argument("--scenes-per-network", type=int, default=None, help="scenes cut from each network (default 5)")
     p.add_argument("--seconds", type=float, default=None, help="length of each scene in seconds (default 15)")
@@ -27,7 +27,7 @@ def register(commands, bench) -> None:
 
     b = bench.add_parser("sumo", help="SUMO scene throughput (JSON: median scenes/s over --repeats runs)",
                          formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    b.add_argument("--config", default=None, help="preset YAML (default: built-in defaults)")
+    b.add_argument("--config", default=None, help="preset name or YAML path (default: built-in defaults)")
     b.add_argument("--networks", type=int, default=2)
     b.add_argument("--scenes-per-network", type=int, default=5)
     b.add_argument("--seconds", type=float, default=15.0)
