@@ -143,3 +143,28 @@ def test_likelihood_rewards_the_matching_set(config):
     assert 0 < far["likelihood"] < near["likelihood"] <= 1
     spec = {"lo": 0.0, "hi": 2.0, "bins": 2}
     assert likelihood(np.array([0.5, 1.5]), np.array([0.5, 1.5]), spec, pseudocount=0) == pytest.approx(0.5)
+
+
+def test_floor_never_puts_a_clip_and_its_turn_repeat_on_opposite_sides(config):
+    """Oversampled shards repeat turning windows (meta ``split_group`` shared with the original): a copy
+    on both sides of a real-vs-real split would make the floor look better than real data allows."""
+    from vgtraj.metrics.divergence import _floor_picks
+
+    rng = np.random.default_rng(8)
+    base = clips_from(rng, 30, 6.0, per_clip=20)
+    real = stats({**base, **{f"dup{i}": base[i] for i in range(10)}})  # c0..c29, and cdup0..cdup9 copying c0..c9
+    real.clip_groups = np.array([k.replace("dup", "") for k in real.clips], dtype=object)
+    n = len(real.clips)
+
+    def groups_split(pick):
+        return sum(bool((pick[:, real.clip_groups == g].any(1) & ~pick[:, real.clip_groups == g].all(1)).any())
+                   for g in set(real.clip_groups))
+
+    pick = _floor_picks(real.clip_groups, n, 8, 300, rng)
+    assert groups_split(pick) == 0
+    assert pick.sum(1).min() >= 7 and pick.sum(1).max() <= 8  # whole groups while they fit in 8 clips
+    assert groups_split(_floor_picks(None, n, 8, 300, rng)) > 0  # clip by clip, copies do land on both sides
+    result = compare(real, stats(clips_from(rng, 8, 6.0, per_clip=20), prefix="g"), config)["features"]["rel_speed"]
+    assert result["jsd_floor"] > 0 and result["floor_clips"][0] in (7, 8) and sum(result["floor_clips"]) == n
+    real.clip_groups = np.full(n, "one scene", dtype=object)
+    assert "2 split groups" in compare(real, real, config)["features"]["rel_speed"]["reason"]

@@ -297,3 +297,16 @@ def test_repeated_clip_keys_are_counted_as_separate_clips(shards):
     clips = list(iter_clips(shards / "gen.tar"))
     side = side_from_clips(clips + clips, "generated", StatsParams(), ["twice"], progress=False)
     assert side.num_clips == 2 * len(clips) and side.stats.num_frames == 2 * sum(c.num_frames for c in clips)
+
+
+def test_clips_carry_their_split_group_and_a_repeated_key_keeps_its_group(shards):
+    from vgtraj.metrics.evaluate import side_from_clips
+    from vgtraj.shards import Clip, iter_clips
+
+    clips = list(iter_clips(shards / "gen.tar"))
+    grouped = [Clip(c.key, c.frames, {**c.meta, "split_group": "nuscenes:scene-1"}) for c in clips[:2]]
+    side = side_from_clips(clips + clips[:1] + grouped, "real", StatsParams(), ["mixed"], progress=False)
+    groups = dict(zip(side.stats.clips, side.stats.clip_groups))
+    assert groups[clips[0].key] == groups[f"{clips[0].key}#1"] == clips[0].key  # no split_group: the key as read
+    assert groups[f"{clips[0].key}#2"] == groups[f"{clips[1].key}#1"] == "nuscenes:scene-1"
+    assert groups[clips[2].key] == clips[2].key

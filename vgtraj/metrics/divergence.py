@@ -9,8 +9,9 @@
   either side is left out (``reason`` says so).
 - The floor is the same divergence between real clips and other real clips *at the generated sample
   size*: ``floor_splits`` times, a random set of as many real clips as there are generated ones
-  (at most half the real clips) against the remaining real clips. ``jsd_floor`` is its median,
-  ``jsd_floor_interval`` its quantiles; ``floor_clips`` the two sizes. ``above_floor``: the JSD exceeds
+  (at most half the real clips) against the remaining real clips, whole split groups at a time (a
+  window and its turn repeats are never on both sides). ``jsd_floor`` is its median,
+  ``jsd_floor_interval`` its quantiles; ``floor_clips`` the two (median) sizes. ``above_floor``: the JSD exceeds
   the floor's upper quantile (a one-sided test at that level against "as good as more real data").
 - ``jsd_interval`` is a bootstrap: the clips of both sets resampled with replacement, ``bootstrap`` times.
   Resampling only adds histogram noise, and JSD is biased upwards by noise, so the interval sits above
@@ -166,19 +167,24 @@ def compare_feature(
 
 
 def _floor(real: SceneStats, name: str, spec: dict, base: float, splits: int, n_gen: int, q, rng) -> dict:
-    """Real vs real at the generated sample size: ``n_gen`` real clips (at most half) against the rest."""
+    """Real vs real at the generated sample size: ``n_gen`` real clips (at most half) against the rest.
+
+    Clips of one split group (a window and its turn repeats or duplicates) go to the same side: a copy
+    on both sides would make real data look more like itself than it is. The picked side is then whole
+    groups in random order while they fit in ``n_gen`` clips (at least one group)."""
     n = len(real.clips)
     k = min(int(n_gen), n // 2)
     if k < 1 or splits <= 0:
         return {"reason": f"floor needs >= 2 real clips and >= 1 generated clip, found {n} and {n_gen}"}
+    if real.clip_groups is not None and len(set(real.clip_groups)) < 2:
+        return {"reason": f"floor needs >= 2 split groups of real clips, found 1 in {n} clips"}
     hr, rclip = _clip_histograms(real, name, spec)
-    pick = np.zeros((splits, n), bool)
-    for b in range(splits):
-        pick[b, rng.choice(n, k, replace=False)] = True
+    pick = _floor_picks(real.clip_groups, n, k, splits, rng)
     a, rest = pick @ hr, (~pick) @ hr
+    m = int(np.median(pick.sum(1)))  # k, or about k when whole groups are picked
     usable = (a.sum(1) > 0) & (rest.sum(1) > 0)
     if not usable.any():
-        return {"floor_clips": [k, n - k],
+        return {"floor_clips": [m, n - m],
                 "reason": f"floor: too few real samples to split ({int(hr.sum())} in {n} clips)"}
     floors = [jsd(x, y, base) for x, y in zip(a[usable], rest[usable])]
     r = real.samples.get(name, np.zeros(0))
@@ -186,7 +192,24 @@ def _floor(real: SceneStats, name: str, spec: dict, base: float, splits: int, n_
     masks = pick[usable]
     w1s = np.concatenate([_w1_split(r[order], masks[i:i + 16, rclip[order]]) for i in range(0, len(masks), 16)])
     return {"jsd_floor": float(np.median(floors)), "jsd_floor_interval": _quantiles(floors, q),
-            "w1_floor": float(np.median(w1s)), "w1_floor_interval": _quantiles(w1s, q), "floor_clips": [k, n - k]}
+            "w1_floor": float(np.median(w1s)), "w1_floor_interval": _quantiles(w1s, q), "floor_clips": [m, n - m]}
+
+
+def _floor_picks(clip_groups, n: int, k: int, splits: int, rng) -> np.ndarray:
+    """[splits, n] bool, the picked side of each split: ``k`` clips, or whole groups while they fit in
+    ``k`` clips (at least one group) when some clips share a group."""
+    pick = np.zeros((splits, n), bool)
+    group = sizes = None
+    if clip_groups is not None:
+        _, group, sizes = np.unique(clip_groups.astype(str), return_inverse=True, return_counts=True)
+    for b in range(splits):
+        if sizes is None or len(sizes) == n:  # every clip its own group
+            pick[b, rng.choice(n, k, replace=False)] = True
+        else:
+            order = rng.permutation(len(sizes))
+            fits = order[np.cumsum(sizes[order]) <= k]
+            pick[b] = np.isin(group, fits if len(fits) else order[:1])
+    return pick
 
 
 def _bootstrap_jsd(real, gen, name, spec, base, reps, q, rng) -> list[float]:

@@ -49,15 +49,18 @@ def concat_columns(tables: list[dict]) -> dict[str, np.ndarray]:
 STRUCTURE_CLIPS = 32
 
 
-def extract_clips(clips, label: str, num_previews: int = 8, progress: bool = True, kept: list | None = None):
+def extract_clips(clips, label: str, num_previews: int = 8, progress: bool = True, kept: list | None = None,
+                  groups: dict | None = None):
     """Run the extraction on every clip: (tracks, lights, frames per clip, preview clips, skipped).
 
-    ``kept`` (a list) receives (frames, meta) of the first ``STRUCTURE_CLIPS`` usable clips."""
+    ``kept`` (a list) receives (frames, meta) of the first ``STRUCTURE_CLIPS`` usable clips; ``groups``
+    (a dict) each usable clip's split group: its meta's ``split_group``, else its key as read."""
     from vgtraj.extract import extract_clip
     from vgtraj.shards import Clip
 
     tracks, lights, frames, previews, skipped = [], [], {}, [], 0
     for clip in tqdm(clips, desc=f"extract {label}", unit="clip", disable=not progress, leave=False):
+        group = str((clip.meta or {}).get("split_group") or clip.key)  # before a repeated key is renamed
         if clip.key in frames:  # the same key in two shards: statistics group by clip, keep them apart
             n = sum(k.split("#")[0] == clip.key for k in frames)
             log.warning(
@@ -73,6 +76,8 @@ def extract_clips(clips, label: str, num_previews: int = 8, progress: bool = Tru
         tracks.append(result.tracks)
         lights.append(result.lights)
         frames[clip.key] = clip.num_frames
+        if groups is not None:
+            groups[clip.key] = group
         if kept is not None and len(kept) < STRUCTURE_CLIPS:
             kept.append((clip.frames, clip.meta))
         if len(previews) < num_previews:
@@ -101,10 +106,12 @@ def side_from_clips(
 ) -> Side:
     """Extract every clip and reduce the tracks to statistics; at least one clip must be usable."""
     kept: list = []
-    tracks, lights, frames, previews, skipped = extract_clips(clips, label, num_previews, progress, kept)
+    groups: dict = {}
+    tracks, lights, frames, previews, skipped = extract_clips(clips, label, num_previews, progress, kept, groups)
     if not frames:
         raise VgtrajError(f"no {label} clip could be evaluated in {', '.join(sources)} ({skipped} skipped)")
     stats = compute_stats(tracks, lights, frames, params)
+    stats.clip_groups = np.array([groups.get(k, k) for k in stats.clips], dtype=object)
     return Side(label, stats, list(sources), previews, skipped, len(frames), kept)
 
 

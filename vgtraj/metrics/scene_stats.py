@@ -83,6 +83,9 @@ class SceneStats:
     safety: dict = field(default_factory=dict)
     permanence: dict = field(default_factory=dict)
     num_frames: int = 0
+    # split group of each clip (aligned with ``clips``: a window and its turn repeats share one, from the
+    # clip meta's ``split_group``); None: every clip is its own group. Real-vs-real floors split by group.
+    clip_groups: np.ndarray | None = None
 
     def subset(self, keep: np.ndarray) -> SceneStats:
         """The samples of the clips in ``keep`` (scalars are not recomputed)."""
@@ -92,6 +95,7 @@ class SceneStats:
             samples={f: v[masks[f]] for f, v in self.samples.items()},
             sample_clips={f: c[masks[f]] for f, c in self.sample_clips.items()},
             clips=self.clips[np.isin(self.clips, keep)],
+            clip_groups=None if self.clip_groups is None else self.clip_groups[np.isin(self.clips, keep)],
         )
 
 
