@@ -23,17 +23,17 @@ fi
 step "scenes"
 $VG inspect "$SCENES" | tail -n 12
 
-step "rasterizing into $WORK/shards"
-$VG rasterize "$SCENES" --out "$WORK/shards" --config conf/raster/paper.yaml --workers 2
+step "rasterizing into $WORK/shards (the cpu raster: the paper's window at 32x18)"
+$VG rasterize "$SCENES" --out "$WORK/shards" --config cpu --workers 2
 $VG info "$WORK/shards"
-$VG preview "$WORK/shards" --out "$WORK/real_preview.gif" --clips 8 --scale 3
+$VG preview "$WORK/shards" --out "$WORK/real_preview.gif" --clips 8 --scale 6
 
-step "training the demo preset (CPU, about 10 minutes)"
+step "training the demo preset (a fixed number of iterations; about 12 minutes on 2 vCPUs)"
 CKPT=$WORK/train/checkpoints/last.ckpt
 if [ ! -f "$WORK/train/DONE" ]; then
   resume=()
   [ -f "$CKPT" ] && resume=(--ckpt_path "$CKPT")
-  $VG train --config conf/train/demo.yaml --data.shards "$WORK/shards" \
+  $VG train --config demo --data.shards "$WORK/shards" \
     --trainer.default_root_dir "$WORK/train" "${resume[@]}"
   touch "$WORK/train/DONE"
 fi
@@ -41,6 +41,7 @@ fi
 step "generating 16 clips of 15 s with G_ema"
 rm -rf "$WORK/generated"  # derived from the checkpoint and the seed: regenerate rather than mix runs
 $VG generate --ckpt "$CKPT" --num 16 --seconds 15 --out "$WORK/generated" --seed 0
+$VG preview "$WORK/generated" --out "$WORK/generated_preview.gif" --clips 8 --scale 6
 
 step "extracting trajectories from real and generated clips"
 $VG extract "$WORK/shards" --out "$WORK/tracks/real"

@@ -56,3 +56,12 @@ def test_bad_input_is_named():
         structural_stats(np.zeros((2, 3, 8, 8, 3), np.float32))
     with pytest.raises(InputError, match=r"\[N,T,H,W,3\]"):
         structural_stats(np.zeros((2, 3, 8, 8), np.uint8))
+
+
+def test_a_pale_grey_canvas_scores_lanes_but_no_background(real):
+    """The lane-grey share alone is gameable by a canvas that drifted grey; background_share is not."""
+    arr, meta, stats = real
+    grey = np.full_like(arr, 205)
+    fake = structural_stats(grey, meta, reference=stats)
+    assert fake["lane_share"] > 0.9 > stats["lane_share"]
+    assert fake["background_share"] == 0 and stats["background_share"] > 0.4

@@ -11,13 +11,13 @@ model:
   width_mult: 0.25
   gen_frames: 16
   lr_g: 0.0025
-  lr_d: 0.0025
-  r1_gamma: 0.1
+  lr_d: 0.002
+  r1_gamma: 1.0
   r1_interval: 16
-  ema_half_life_kimg: 1.0
+  ema_half_life_kimg: 0.5
   ema_rampup_kimg: 0.05
   generator: {filters_per_channel: 16, w_dim: 128, min_period: [8, 16], max_period: [64, 128],
-              frame_channels: [128, 128, 128, 128]}
+              frame_channels: [128, 128, 128, 128], rgb_gain: 1.0}
   discriminator: {rgb_channels: 128, square: false, mbstd_group: 4, epilogue_channels: 512, dense_channels: 512,
                   epilogue_layers: 2}
   augment: {color: false, translation: 0.0, cutout: 0.0, time_stretch: false}
@@ -31,3 +31,7 @@ run:
   checkpoint_every: 500
 samples:
   every: 250
+scene_eval:
+  every: 500
+  num_clips: 8
+  seconds: 1.6

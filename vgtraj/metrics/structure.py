@@ -11,6 +11,8 @@ Measures (the palette is the clip meta's, else the paper's):
 * ``ego_present``: share of frames with the ego: a dark blob at the image centre (detector category
   ``ego``) whose area lies in ``ego_area_m2`` and whose rectangularity is at least ``ego_min_rect``.
 * ``lane_share``: share of pixels within ``lane_tol`` (per channel, 0..255) of the lane grey.
+* ``background_share``: the same for the background colour. A sample whose whole canvas drifts to a
+  pale grey can score a real-looking ``lane_share`` without one lane; its background share gives it away.
 * ``pairwise_l1``: mean absolute difference (0..1) between the frames of different clips at the same
   time index; ``diversity`` is that figure over the ``reference`` set's (real clips: ~1; samples
   collapsed onto one clip: ~0). ``temporal_l1``: the same between consecutive frames of one clip
@@ -25,7 +27,7 @@ import numpy as np
 
 from vgtraj.errors import InputError
 
-KEYS = ("clips", "frames", "agents_per_frame", "ego_present", "lane_share", "lights_per_frame",
+KEYS = ("clips", "frames", "agents_per_frame", "ego_present", "lane_share", "background_share", "lights_per_frame",
         "unknown_per_frame", "pairwise_l1", "temporal_l1", "diversity")
 
 
@@ -69,9 +71,8 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
         ego_frames += np.unique(det["frame"][ego]).size
     frames = n * t
     lane = np.asarray(pal["lane"], np.int16)
-    near = np.ones(clips.shape[:-1], bool)
-    for k in range(3):  # channel by channel: no [N,T,H,W,3] int16 temporary
-        near &= np.abs(clips[..., k].astype(np.int16) - lane[k]) <= cfg.lane_tol
+    near = _near_colour(clips, lane, cfg.lane_tol)
+    background = _near_colour(clips, np.asarray(pal["background"], np.int16), cfg.lane_tol)
     pair = _pairwise_l1(clips, cfg)
     temporal = float(np.abs(np.diff(clips.astype(np.int16), axis=1)).mean() / 255.0) if t > 1 else 0.0
     diversity = None
@@ -80,10 +81,18 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
     return {
         "clips": n, "frames": frames,
         "agents_per_frame": counts[AGENT] / frames, "ego_present": ego_frames / frames,
-        "lane_share": float(near.mean()), "lights_per_frame": counts[LIGHT] / frames,
+        "lane_share": float(near.mean()), "background_share": float(background.mean()), "lights_per_frame": counts[LIGHT] / frames,
         "unknown_per_frame": counts[UNKNOWN] / frames, "pairwise_l1": pair, "temporal_l1": temporal,
         "diversity": diversity,
     }
+
+
+def _near_colour(clips: np.ndarray, colour: np.ndarray, tol: int) -> np.ndarray:
+    """[N,T,H,W] bool: every channel within ``tol`` of ``colour`` (channel by channel: no int16 copy)."""
+    near = np.ones(clips.shape[:-1], bool)
+    for k in range(3):
+        near &= np.abs(clips[..., k].astype(np.int16) - int(colour[k])) <= tol
+    return near
 
 
 def _check(clips) -> np.ndarray:

@@ -68,7 +68,8 @@ def register(commands, bench) -> None:
         description="Renders toy traffic (straight lanes, the ego, 1-3 moving cars) through the rasterizer into "
         "DIR/real, trains the probe preset with `vgtraj train` into DIR/train, writes G_ema samples to "
         "DIR/generated and compares their structure (ego, lanes, agents, diversity) with the real clips and "
-        "with the untrained generator's. A rerun resumes from DIR/train/checkpoints/last.ckpt.")
+        "with the untrained generator's. A rerun resumes from DIR/train/checkpoints/last.ckpt. Any other "
+        "--key value goes to `vgtraj train` (e.g. --model.lr_g 0.003). Exit code 1 when learns_traffic is false.")
     blearn.add_argument("--out", default="runs/learn", help="output folder")
     blearn.add_argument("--iterations", type=int, default=None, help="training iterations (default: the preset's)")
     blearn.add_argument("--minutes", type=float, default=None, help="also stop training after this many minutes")

@@ -23,9 +23,11 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 # A sample set "shows traffic" when, against the real toy clips: the ego is drawn in at least half as
-# many frames, lanes cover at least half the share, agents per frame are within a factor of two, and
-# the samples differ from each other at least half as much as real clips do (no collapse to one).
-CHECKS = {"ego_present": 0.5, "lane_share": 0.5, "agents_per_frame": 0.5, "diversity": 0.5}
+# many frames, lanes cover at least half the share on a canvas at least half as often background-white
+# (a pale-grey canvas is not a lane), agents per frame are within a factor of two, and the samples
+# differ from each other at least half as much as real clips do (no collapse to one).
+CHECKS = {"ego_present": 0.5, "lane_share": 0.5, "background_share": 0.5, "agents_per_frame": 0.5,
+          "diversity": 0.5}
 
 
 def build_toy_shards(out: Path, raster: str, clips: int, frames: int, seed: int, per_shard: int = 64) -> dict:

@@ -1,0 +1,106 @@
+"""Learning as a tested property: the capacity check and the learnability probe.
+
+The capacity check (``vgtraj bench capacity``) fits G to a few clips by L2; the probe (``vgtraj bench
+learn``) trains the real GAN on toy traffic and reads its samples. These tests assert what the numbers
+must show, so a change that leaves the networks unable to learn fails here, not in a user's demo.
+"""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from vgtraj.cli import main
+from vgtraj.raster.config import load_raster_config
+from vgtraj.sources.toy import toy_clips, toy_scenarios
+from vgtraj.training.capacity import fit_clips
+from vgtraj.training.probe import verdict
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_toy_scenes_are_valid_traffic_through_the_rasterizer():
+    scenes = toy_scenarios(8, seconds=1.6, seed=3)
+    for sc in scenes:
+        assert sc.num_agents >= 2 and sc.ego == 0 and 2 <= len(sc.lanes) <= 3
+        ego_lane = sc.y[0, 0]
+        same_lane = np.isclose(sc.y[1:, 0], ego_lane)
+        gaps = np.abs(sc.x[1:] - sc.x[0])[same_lane]
+        assert (gaps > 4.5).all()  # a car in the ego's lane never drives through the ego
+    clips = toy_clips(8, load_raster_config("cpu"), 16, seed=3)
+    for clip in clips:
+        f = clip.frames
+        assert f.shape == (16, 32, 18, 3)
+        assert (f[:, 15:17, 8:10] == 0).all()  # the black ego at the centre
+        assert ((f == 200).all(-1)).mean() > 0.1  # lane grey
+        moved = [k for k in clip.meta["agent_colors"] if k != "ego"]
+        assert moved  # at least one other car drawn in the window
+    assert toy_clips(2, load_raster_config("cpu"), 8, seed=3)[0].frames.tobytes() == \
+        toy_clips(2, load_raster_config("cpu"), 8, seed=3)[0].frames.tobytes()
+
+
+def test_fit_clips_reports_ratio_against_the_mean_image():
+    """A one-parameter 'generator' that can only output a constant cannot beat the mean image."""
+
+    class Constant(torch.nn.Module):
+        def __init__(self, shape):
+            super().__init__()
+            self.value = torch.nn.Parameter(torch.zeros(shape))
+
+        def make_noise(self, n, t, generator=None):
+            return torch.zeros(n, 1, t)
+
+        def forward(self, z):
+            return self.value.expand(z.shape[0], *self.value.shape)
+
+    clips = np.stack([c.frames for c in toy_clips(4, load_raster_config("cpu"), 8, seed=0)])
+    result = fit_clips(Constant((3, 8, 32, 18)), clips, steps=400, lr=0.05)
+    assert result["mean_image_loss"] > 0
+    assert 0.95 < result["ratio"] < 1.2  # the best a constant can do is the mean image
+    assert not result["passes"]
+
+
+def test_capacity_check_passes_for_the_demo_preset(capsys):
+    """The demo preset's generator memorises 4 clips of its own raster well below the mean image."""
+    code = main(["bench", "capacity", "--config", "demo", "--raster", "cpu", "--frames", "8", "--steps", "200", "--json"])
+    result = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert result["passes"] and result["ratio"] <= 0.5, result
+    assert result["height"] == 32 and result["width"] == 18
+
+
+def test_probe_verdict_needs_every_structure_and_no_collapse():
+    real = {"ego_present": 1.0, "lane_share": 0.22, "background_share": 0.65, "agents_per_frame": 2.0,
+            "diversity": 1.0}
+    good = {"ego_present": 0.9, "lane_share": 0.2, "background_share": 0.6, "agents_per_frame": 1.5,
+            "diversity": 0.8}
+    assert all(c["passes"] for c in verdict(real, good).values())
+    for key, bad in (("ego_present", 0.2), ("lane_share", 0.05), ("background_share", 0.1),
+                     ("agents_per_frame", 0.5), ("agents_per_frame", 5.0), ("diversity", 0.1)):
+        checks = verdict(real, {**good, key: bad})
+        assert not checks[key]["passes"] and sum(c["passes"] for c in checks.values()) == len(checks) - 1
+
+
+@pytest.mark.slow
+def test_probe_gan_improves_over_initialisation(tmp_path):
+    """A short run of the real GAN on toy traffic: samples move from noise towards the real structure."""
+    from vgtraj.training.probe import run_probe
+
+    result = run_probe(tmp_path, iterations=60, clips=128, samples=16, extra=[
+        "--run.wandb", "false", "--trainer.enable_progress_bar", "false", "--samples.every", "1000",
+        "--scene_eval.every", "0"])
+    assert result["iterations"] == 60
+    real, gen, init = result["real"], result["generated"], result["initial"]
+    assert (tmp_path / "real").is_dir() and list((tmp_path / "generated").glob("gen-*.tar"))
+    assert real["ego_present"] > 0.9 and real["lane_share"] > 0.1 and real["agents_per_frame"] > 1
+    # closer to the real lane share and ego than the untrained generator
+    assert abs(gen["lane_share"] - real["lane_share"]) < abs(init["lane_share"] - real["lane_share"])
+    assert gen["ego_present"] >= init["ego_present"]
+    assert gen["diversity"] > 0.05  # not one sample for every noise
