@@ -68,3 +68,11 @@ def test_named_errors(over, field, words):
     err = info.value
     assert err.field == field and words in str(err)
     assert str(err).startswith("data/x.tfrecord [record 4]: scenario abc")
+
+
+def test_non_finite_lane_point_names_the_lane():
+    lanes = [np.array([[0, 0], [10, 0]]), np.array([[0, 3.5], [np.inf, 3.5]]), np.array([[0, 7.0], [5, 7]])]
+    with pytest.raises(ScenarioError, match=r"field lanes: lane 1 has non-finite points"):
+        make(lanes=lanes).validate("f.pkl")
+    assert len(make(lanes=[lanes[0], lanes[2]]).validate("f.pkl").lanes) == 2
+    assert make(lanes=[]).validate("f.pkl").lanes == []

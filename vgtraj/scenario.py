@@ -142,9 +142,10 @@ class Scenario:
             self.lane_types = ["lane"] * len(self.lanes)
         if len(self.lane_types) != len(self.lanes):
             fail("lane_types", f"{len(self.lane_types)} types for {len(self.lanes)} lanes")
-        for j, p in enumerate(self.lanes):
-            if not np.isfinite(p).all():
-                fail("lanes", f"lane {j} has non-finite points")
+        # one check over all points (thousands of lanes per WOMD scene); find the bad lane only on failure
+        if self.lanes and not np.isfinite(np.concatenate(self.lanes)).all():
+            j = next(j for j, p in enumerate(self.lanes) if not np.isfinite(p).all())
+            fail("lanes", f"lane {j} has non-finite points")
         self.lights_pos = np.asarray(self.lights_pos, dtype=np.float32).reshape(-1, 2)
         n_l = self.lights_pos.shape[0]
         if not np.isfinite(self.lights_pos).all():
