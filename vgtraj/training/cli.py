@@ -292,16 +292,12 @@ def _capacity_clips(args, frames: int):
     from vgtraj.errors import VgtrajError
 
     if args.shards:
-        from vgtraj.shards import expand_shards, iter_clips
+        from vgtraj.training.probe import first_clips
 
-        clips = []
-        for path in expand_shards(args.shards):
-            for clip in iter_clips(path):
-                if clip.num_frames >= frames:
-                    clips.append(clip.frames[:frames])
-                if len(clips) == args.clips:
-                    return np.stack(clips), clip.meta.get("fps", 10.0)
-        raise VgtrajError(f"{args.shards} holds fewer than {args.clips} clips of >= {frames} frames")
+        clips = first_clips(args.shards, args.clips, frames)
+        if len(clips) < args.clips:
+            raise VgtrajError(f"{args.shards} holds fewer than {args.clips} clips of >= {frames} frames")
+        return np.stack([c.frames[:frames] for c in clips]), clips[0].meta.get("fps", 10.0)
     from vgtraj.raster.config import load_raster_config
     from vgtraj.sources.toy import toy_clips
 

@@ -31,7 +31,7 @@ CHECKS = {"ego_present": 0.5, "lane_share": 0.5, "background_share": 0.5, "agent
 
 
 def build_toy_shards(out: Path, raster: str, clips: int, frames: int, seed: int, per_shard: int = 64) -> dict:
-    """Toy clips through the rasterizer into ``out/toy-NNNN.tar``; returns the raster meta of a clip.
+    """Toy clips through the rasterizer into ``out/toy-NNNN.tar``; returns their raster meta.
 
     Complete shards are kept, so a rerun with the same arguments writes nothing.
     """
@@ -43,28 +43,33 @@ def build_toy_shards(out: Path, raster: str, clips: int, frames: int, seed: int,
     out.mkdir(parents=True, exist_ok=True)
     stamp = out / "toy.json"
     params = {"raster": cfg.to_dict(), "clips": clips, "frames": frames, "seed": seed, "per_shard": per_shard}
-    if stamp.is_file() and json.loads(stamp.read_text()) == params:
-        return {"height": cfg.height, "width": cfg.width, "ppm_along": cfg.ppm_along,
-                "ppm_across": cfg.ppm_across, "palette": cfg.palette}
-    for old in out.glob("toy-*.tar"):
-        old.unlink()
-    rendered = toy_clips(clips, cfg, frames, seed=seed)
-    for k in range(0, clips, per_shard):
-        write_shard(out / f"toy-{k // per_shard:04d}.tar", rendered[k:k + per_shard])
-    stamp.write_text(json.dumps(params))
-    return dict(rendered[0].meta)
+    if not (stamp.is_file() and json.loads(stamp.read_text()) == params):
+        for old in out.glob("toy-*.tar"):
+            old.unlink()
+        rendered = toy_clips(clips, cfg, frames, seed=seed)
+        for k in range(0, clips, per_shard):
+            write_shard(out / f"toy-{k // per_shard:04d}.tar", rendered[k:k + per_shard])
+        stamp.write_text(json.dumps(params))
+    return {"height": cfg.height, "width": cfg.width, "ppm_along": cfg.ppm_along, "ppm_across": cfg.ppm_across,
+            "fps": cfg.fps, "palette": cfg.palette}
 
 
-def read_clips(shards: Path, limit: int) -> np.ndarray:
+def first_clips(shards, limit: int, min_frames: int = 0) -> list:
+    """The first ``limit`` clips of ``shards`` that have at least ``min_frames`` frames."""
     from vgtraj.shards import expand_shards, iter_clips
 
-    frames = []
+    out = []
     for path in expand_shards(shards):
         for clip in iter_clips(path):
-            frames.append(clip.frames)
-            if len(frames) == limit:
-                return np.stack(frames)
-    return np.stack(frames)
+            if clip.num_frames >= min_frames:
+                out.append(clip)
+            if len(out) == limit:
+                return out
+    return out
+
+
+def read_clips(shards, limit: int) -> np.ndarray:
+    return np.stack([c.frames for c in first_clips(shards, limit)])
 
 
 def verdict(real: dict, generated: dict) -> dict:
@@ -87,6 +92,7 @@ def _rounded(stats: dict) -> dict:
 def untrained_samples(preset: str, shards: Path, num: int, seed: int) -> np.ndarray:
     """G_ema samples of the preset's generator at initialisation (as `vgtraj train` seeds it)."""
     import lightning as L
+    import torch
     import yaml
 
     from vgtraj.presets import preset_file
@@ -101,8 +107,6 @@ def untrained_samples(preset: str, shards: Path, num: int, seed: int) -> np.ndar
     model_args.update(raster=read_raster_meta(expand_shards(shards)), train_frames=frames)
     L.seed_everything(int(cfg.get("seed_everything", 0)), verbose=False)
     model = VideoGAN(**model_args)
-    import torch
-
     return synthesize(model.G_ema, [clip_seed(seed, i) for i in range(num)], frames, torch.device("cpu"))
 
 
