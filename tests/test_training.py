@@ -149,3 +149,16 @@ def test_nested_options_from_the_command_line_keep_their_types():
     assert model.augment_cfg.translation == 0.125 and model.augment_cfg.color is False
     assert model.hparams.generator == {"rgb_gain": 2, "min_period": [8, 16]}
     assert model.G.rgb_gain == 2
+
+
+def test_lr_decay_falls_linearly_to_zero_at_max_steps(run, tmp_path):
+    """With model.lr_decay both optimisers' rates at iteration i are their built rates x (1 - i / max_steps)."""
+    shards = run.parent / "shards"
+    root = tmp_path / "decay"
+    run_train(tiny_train_args(shards, root, max_steps=4, extra=["--model.lr_decay", "true"]))
+    ckpt = load_checkpoint(root / "checkpoints" / "last.ckpt")
+    h = ckpt["hyper_parameters"]
+    c = h["r1_interval"] / (h["r1_interval"] + 1)  # D's rate carries the lazy-R1 correction
+    (g,), (d,) = (s["param_groups"] for s in ckpt["optimizer_states"])
+    assert g["initial_lr"] == h["lr_g"] and abs(d["initial_lr"] - h["lr_d"] * c) < 1e-12
+    assert abs(g["lr"] - h["lr_g"] * 0.25) < 1e-12 and abs(d["lr"] - h["lr_d"] * c * 0.25) < 1e-12  # last step: 3

@@ -69,6 +69,8 @@ class VideoGAN(L.LightningModule):
         blur_sigma, blur_fade_kimg: Gaussian blur (pixels) of every D input at the start, fading
             linearly to none over ``blur_fade_kimg`` (StyleGAN3's D-input blur; 0 = off): D compares
             coarse layout first, which speeds up short runs.
+        lr_decay: both learning rates fall linearly to 0 at ``trainer.max_steps`` (a fixed-budget run
+            ends on settled weights instead of wherever the last steps threw them).
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -77,7 +79,7 @@ class VideoGAN(L.LightningModule):
                  discriminator: dict | None = None, augment: dict | None = None, lr_g: float = 0.003,
                  lr_d: float = 0.002, beta1: float = 0.0, beta2: float = 0.99, r1_gamma: float = 1.0,
                  r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
-                 blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, seed: int = 0):
+                 blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0):
         super().__init__()
         from vgtraj.models import AugmentConfig, Discriminator
 
@@ -138,6 +140,15 @@ class VideoGAN(L.LightningModule):
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         self.skipped_clips = int(checkpoint.get("vgtraj", {}).get("skipped_clips", 0))
 
+    def _decay_lr(self, opt_g, opt_d, iteration: int) -> None:
+        total = self.trainer.max_steps
+        if total is None or total <= 0:
+            raise VgtrajError("model.lr_decay needs trainer.max_steps (the iteration at which the rates reach 0)")
+        factor = max(0.0, 1.0 - iteration / total)
+        for opt in (opt_g, opt_d):  # the rate each group was built with, scaled (R1 correction kept)
+            for group in opt.optimizer.param_groups:
+                group["lr"] = group.setdefault("initial_lr", group["lr"]) * factor
+
     def _step_d(self, opt) -> None:
         opt.optimizer.step()  # raw step: keeps global_step == iterations (see module docstring)
 
@@ -150,6 +161,8 @@ class VideoGAN(L.LightningModule):
         gen = torch.Generator(device=self.device)
         gen.manual_seed(step_seed(h.seed, self.global_rank, iteration))
         opt_g, opt_d = self.optimizers()
+        if h.lr_decay:
+            self._decay_lr(opt_g, opt_d, iteration)
 
         # One G forward per iteration serves both steps (G's forward is ~15 % of an iteration on CPU):
         # D steps on the detached clips, then G steps through the same graph against the updated D.
