@@ -111,6 +111,8 @@ class VideoGAN(L.LightningModule):
         precision = str(self.trainer.precision) if self._trainer is not None else "32"
         if "16" in precision and "bf16" not in precision:
             raise VgtrajError(f"precision {precision} needs a grad scaler for R1; use bf16-mixed or 32-true")
+        if self.hparams.lr_decay and self._trainer is not None and not (self.trainer.max_steps or 0) > 0:
+            raise VgtrajError("model.lr_decay needs trainer.max_steps (the iteration at which the rates reach 0)")
 
     def blur_now(self) -> float:
         """D-input blur σ at the current clip count (linear fade, see ``blur_sigma``)."""
@@ -141,10 +143,7 @@ class VideoGAN(L.LightningModule):
         self.skipped_clips = int(checkpoint.get("vgtraj", {}).get("skipped_clips", 0))
 
     def _decay_lr(self, opt_g, opt_d, iteration: int) -> None:
-        total = self.trainer.max_steps
-        if total is None or total <= 0:
-            raise VgtrajError("model.lr_decay needs trainer.max_steps (the iteration at which the rates reach 0)")
-        factor = max(0.0, 1.0 - iteration / total)
+        factor = max(0.0, 1.0 - iteration / self.trainer.max_steps)  # max_steps > 0: checked in setup
         for opt in (opt_g, opt_d):  # the rate each group was built with, scaled (R1 correction kept)
             for group in opt.optimizer.param_groups:
                 group["lr"] = group.setdefault("initial_lr", group["lr"]) * factor
