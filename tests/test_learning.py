@@ -78,12 +78,13 @@ def test_capacity_check_passes_for_the_demo_preset(capsys):
 
 def test_probe_verdict_needs_every_structure_and_no_collapse():
     real = {"ego_present": 1.0, "lane_share": 0.22, "background_share": 0.65, "agents_per_frame": 2.0,
-            "diversity": 1.0}
+            "diversity": 1.0, "temporal_l1": 0.0027}
     good = {"ego_present": 0.9, "lane_share": 0.2, "background_share": 0.6, "agents_per_frame": 1.5,
-            "diversity": 0.8}
+            "diversity": 0.8, "temporal_l1": 0.004}
     assert all(c["passes"] for c in verdict(real, good).values())
     for key, bad in (("ego_present", 0.2), ("lane_share", 0.05), ("background_share", 0.1),
-                     ("agents_per_frame", 0.5), ("agents_per_frame", 5.0), ("diversity", 0.1)):
+                     ("agents_per_frame", 0.5), ("agents_per_frame", 5.0), ("diversity", 0.1),
+                     ("temporal_l1", 0.0), ("temporal_l1", 0.02)):  # frozen; flickering (what G draws now)
         checks = verdict(real, {**good, key: bad})
         assert not checks[key]["passes"] and sum(c["passes"] for c in checks.values()) == len(checks) - 1
 

@@ -25,10 +25,13 @@ log = logging.getLogger(__name__)
 
 # A sample set "shows traffic" when, against the real toy clips: the ego is drawn in at least half as
 # many frames, lanes cover at least half the share on a canvas at least half as often background-white
-# (a pale-grey canvas is not a lane), agents per frame are within a factor of two, and the samples
-# differ from each other at least half as much as real clips do (no collapse to one).
+# (a pale-grey canvas is not a lane), agents per frame are within a factor of two, the samples differ
+# from each other at least half as much as real clips do (no collapse to one), and frames change from
+# one to the next within a factor of two of the real clips (toy cars move a pixel or so per frame:
+# frozen samples score 0, samples that flicker score many times the real figure).
 CHECKS = {"ego_present": 0.5, "lane_share": 0.5, "background_share": 0.5, "agents_per_frame": 0.5,
-          "diversity": 0.5}
+          "diversity": 0.5, "temporal_l1": 0.5}
+TWO_SIDED = frozenset({"agents_per_frame", "temporal_l1"})  # also fail above 1 / floor
 
 
 def build_toy_shards(out: Path, raster: str, clips: int, frames: int, seed: int, per_shard: int = 64) -> dict:
@@ -74,7 +77,7 @@ def verdict(real: dict, generated: dict) -> dict:
             ratio = generated.get("diversity")
         else:
             ratio = generated[key] / real[key] if real[key] else None
-        ok = ratio is not None and ratio >= floor and (key != "agents_per_frame" or ratio <= 1 / floor)
+        ok = ratio is not None and ratio >= floor and (key not in TWO_SIDED or ratio <= 1 / floor)
         out[key] = {"ratio": None if ratio is None else round(float(ratio), 3), "passes": bool(ok)}
     return out
 
