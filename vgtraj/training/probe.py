@@ -27,8 +27,8 @@ log = logging.getLogger(__name__)
 # many frames, lanes cover at least half the share on a canvas at least half as often background-white
 # (a pale-grey canvas is not a lane), agents per frame are within a factor of two, the samples differ
 # from each other at least half as much as real clips do (no collapse to one), and frames change from
-# one to the next within a factor of two of the real clips (toy cars move a pixel or so per frame:
-# frozen samples score 0, samples that flicker score many times the real figure).
+# one to the next within a factor of two of the real clips (frozen samples score 0, flickering ones
+# several times the real figure).
 CHECKS = {"ego_present": 0.5, "lane_share": 0.5, "background_share": 0.5, "agents_per_frame": 0.5,
           "diversity": 0.5, "temporal_l1": 0.5}
 TWO_SIDED = frozenset({"agents_per_frame", "temporal_l1"})  # also fail above 1 / floor
