@@ -79,3 +79,26 @@ def test_truth_npz_stores_small_columns_deflates_large_and_reads_back_exactly():
     loaded = np.load(io.BytesIO(data), allow_pickle=False)
     for name, value in columns.items():
         assert loaded[name].dtype == value.dtype and np.array_equal(loaded[name], value)
+
+
+def test_truth_npz_is_a_valid_deterministic_zip_for_any_layout_and_refuses_objects():
+    import io
+    import zipfile
+
+    from vgtraj.shards.writer import npz_bytes
+
+    grid = np.arange(12, dtype=np.float64).reshape(3, 4)
+    columns = {"fortran": np.asfortranarray(grid), "strided": grid[:, ::2], "big_endian": grid.astype(">f4"),
+               "scalar": np.float32(2.5), "über": np.ones(100, np.int16), "flags": np.array([True, False] * 200)}
+    data = npz_bytes(columns)
+    assert npz_bytes(columns) == data  # no timestamps: the same truth gives the same bytes
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        assert zf.testzip() is None  # every member's CRC-32 and size check out
+        assert sorted(zf.namelist()) == sorted(f"{k}.npy" for k in columns)
+    loaded = np.load(io.BytesIO(data), allow_pickle=False)
+    for name, value in columns.items():
+        value = np.asarray(value)
+        assert loaded[name].dtype == value.dtype and loaded[name].shape == value.shape
+        assert np.array_equal(loaded[name], value)
+    with pytest.raises(ValueError, match="agent_id.*objects"):
+        npz_bytes({"agent_id": np.array(["a", None], dtype=object)})
