@@ -105,3 +105,16 @@ def test_probe_gan_improves_over_initialisation(tmp_path):
     assert abs(gen["lane_share"] - real["lane_share"]) < abs(init["lane_share"] - real["lane_share"])
     assert gen["ego_present"] >= init["ego_present"]
     assert gen["diversity"] > 0.05  # not one sample for every noise
+
+
+def test_mode_seeking_penalty_grows_as_clips_stop_depending_on_their_noise():
+    from vgtraj.training.module import mode_seeking_penalty
+
+    z = torch.randn(8, 4, 20, generator=torch.Generator().manual_seed(0))
+    diverse = torch.randn(8, 3, 4, 6, 5, generator=torch.Generator().manual_seed(1))
+    collapsed = diverse[:1].expand(8, -1, -1, -1, -1) + 0.01 * diverse
+    assert mode_seeking_penalty(collapsed, z) > 50 * mode_seeking_penalty(diverse, z)
+    video = diverse.clone().requires_grad_(True)
+    mode_seeking_penalty(video, z).backward()  # G gets a gradient that pushes the two halves apart
+    step = -video.grad
+    assert ((video[:4] - video[4:]) * (step[:4] - step[4:])).sum() > 0

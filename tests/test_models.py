@@ -18,10 +18,17 @@ def one_thread():
 
 
 def tiny_generator(height=24, width=14, seed=0, **kwargs):
-    """In eval mode, as generation uses G_ema (training mode moves the magnitude EMAs every call)."""
+    """In eval mode, as generation uses G_ema (training mode moves the magnitude EMAs every call). The
+    ``batchnorm`` synthesis first gets running statistics from a few training-mode passes, as it would
+    in training: at their initial (0, 1) the default-initialised convs shrink every sample to one colour."""
     torch.manual_seed(seed)
-    return Generator(height, width, width_mult=1 / 16, noise_channels=2, filters_per_channel=8, w_dim=32,
-                     min_period=4, max_period=32, **kwargs).eval()
+    G = Generator(height, width, width_mult=1 / 16, noise_channels=2, filters_per_channel=8, w_dim=32,
+                  min_period=4, max_period=32, **kwargs)
+    if G.synthesis == "batchnorm":
+        with torch.no_grad():
+            for k in range(20):
+                G(noise(G, 4, 8, 1000 + k))
+    return G.eval()
 
 
 def noise(G, batch, frames, seed):
@@ -100,9 +107,10 @@ def test_generation_deterministic_per_seed_and_different_across_seeds():
     assert (tiny_generator(seed=4)(noise(G1, 1, 8, 7)) - v1).abs().mean() > 1e-3
 
 
+@pytest.mark.parametrize("synthesis", ["modulated", "batchnorm"])
 @pytest.mark.parametrize("chunk", [32, 50, 1000])
-def test_chunked_synthesis_equals_one_pass(chunk):
-    G = tiny_generator()
+def test_chunked_synthesis_equals_one_pass(chunk, synthesis):
+    G = tiny_generator(synthesis=synthesis)
     z = noise(G, 2, 90, 5)
     with torch.no_grad():
         full = G(z)
@@ -111,15 +119,35 @@ def test_chunked_synthesis_equals_one_pass(chunk):
     torch.testing.assert_close(torch.cat(pieces, dim=2), full, atol=1e-5, rtol=0)
 
 
-def test_longer_video_starts_with_the_shorter_one():
+@pytest.mark.parametrize("synthesis", ["modulated", "batchnorm"])
+def test_longer_video_starts_with_the_shorter_one(synthesis):
     """Time grids are anchored at frame 0, so a video's prefix does not depend on its length."""
-    G = tiny_generator()
+    G = tiny_generator(synthesis=synthesis)
     z = noise(G, 1, 45, 2)
     with torch.no_grad():
         long = G(z)
         short = G(z[:, :, : 20 + G.num_extra_noise_frames])
     torch.testing.assert_close(short, long[:, :, :20], atol=1e-5, rtol=0)
     assert (long[:, :, 20:] - long[:, :, 19:20]).abs().max() > 1e-4  # the video does move
+
+
+def test_batchnorm_synthesis_uses_running_statistics_in_eval_and_batch_statistics_in_training():
+    """Generation (eval mode) must not depend on which clips share a batch; training normalises by the
+    batch and moves the running statistics that generation then uses."""
+    G = tiny_generator(synthesis="batchnorm")
+    z = noise(G, 3, 8, 1)
+    with torch.no_grad():
+        together = G(z)
+        alone = torch.cat([G(z[i:i + 1]) for i in range(3)])
+        torch.testing.assert_close(together, alone, atol=1e-5, rtol=0)
+        assert together.abs().max() <= 1.0  # tanh output
+        before = G.project_norm.running_var.clone()
+        G.train()
+        trained = G(z)
+    assert not torch.equal(G.project_norm.running_var, before)
+    assert (trained - together).abs().max() > 1e-3
+    with pytest.raises(VgtrajError, match="synthesis must be"):
+        tiny_generator(synthesis="adain")
 
 
 def test_noise_too_short_or_misshaped_is_a_clear_error():

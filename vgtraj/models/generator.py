@@ -16,6 +16,14 @@ the motion of small objects is drawn; per-frame blocks F0 and F2 do the last two
 Residual blocks follow the reference order: conv0 + bias + leaky ReLU, conv1 (linear, no bias), a 1×1
 skip, sum × √0.5, then upsampling, then bias + leaky ReLU and a clamp at ±256. Every modulated conv
 normalises its input by a running magnitude EMA (``ModConv3d``).
+
+``synthesis="batchnorm"`` is a measured deviation for short CPU runs: the same time and space plan, but w
+enters once (projected onto every cell of the base grid at the top level's rate) and the blocks are plain
+convs with BatchNorm and leaky ReLU, nearest ×2 in space, tanh out (``PlainBlock``). On the toy probe at
+batch 32, width 1/8 it draws a crisp, centred, car-sized ego within 300-800 iterations, which the
+modulated network never did in 1,500; alone it collapses onto one sample, with ``model.mode_seeking``
+0.02 it stays diverse (README, "Learning, measured"). In eval mode BatchNorm is a fixed per-channel
+affine map, so clips do not depend on their batch and chunked synthesis stays exact.
 """
 
 from __future__ import annotations
@@ -24,14 +32,17 @@ import math
 from collections.abc import Iterator
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from vgtraj.errors import VgtrajError
 from vgtraj.models.layers import (
+    LRELU_SLOPE,
     EqConv3d,
     EqLinear,
     ModConv3d,
     activate,
+    conv_layout,
     lowpass_fir,
     upsample_space,
     upsample_time_linear,
@@ -105,6 +116,28 @@ class SynthesisBlock(nn.Module):
         return x.clamp(-self.clamp, self.clamp) if self.clamp is not None else x
 
 
+class PlainBlock(nn.Module):
+    """The ``batchnorm`` synthesis's block: two plain (kt×3×3) convs, valid in time, each followed by
+    BatchNorm and (the first) ReLU, then an optional spatial ×2. Same interface as ``SynthesisBlock``
+    (``w`` is not used: in this synthesis w enters once, at the input)."""
+
+    def __init__(self, cin: int, cout: int, kt: int, size: tuple[int, int] | None):
+        super().__init__()
+        self.size, self.kt = size, kt
+        self.conv0 = nn.Conv3d(cin, cout, (kt, 3, 3), padding=(0, 1, 1))
+        self.norm0 = nn.BatchNorm3d(cout)
+        self.conv1 = nn.Conv3d(cout, cout, (kt, 3, 3), padding=(0, 1, 1))
+        self.norm1 = nn.BatchNorm3d(cout)
+
+    def forward(self, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        x = F.leaky_relu(self.norm0(self.conv0(conv_layout(x, self.training))), LRELU_SLOPE)
+        x = self.norm1(self.conv1(x))
+        return upsample_space(x, *self.size, nearest=True) if self.size is not None else x
+
+    def finish(self, x: torch.Tensor) -> torch.Tensor:
+        return F.leaky_relu(x, LRELU_SLOPE)
+
+
 class Generator(nn.Module):
     """Video generator: ``G(G.make_noise(B, T))`` → [B, 3, T, H, W] in roughly [-1, 1].
 
@@ -121,8 +154,11 @@ class Generator(nn.Module):
                  temporal_up=(1, 3), frame_up=(0, 2), input_channels: int | None = None,
                  w_filter_taps: int = 13, mapping_lr_mul: float = 0.01, rgb_gain: float = 0.25,
                  magnitude_beta: float | None = 0.999, clamp: float | None = 256.0,
-                 rgb_offset: tuple[float, float, float] | None = None):
+                 rgb_offset: tuple[float, float, float] | None = None, synthesis: str = "modulated"):
         super().__init__()
+        if synthesis not in ("modulated", "batchnorm"):
+            raise VgtrajError(f"generator synthesis must be 'modulated' or 'batchnorm', got {synthesis!r}")
+        self.synthesis = synthesis
         if height < 1 or width < 1:
             raise VgtrajError(f"generator size must be positive, got {height}x{width}")
         if w_filter_taps % 2 == 0:
@@ -156,22 +192,39 @@ class Generator(nn.Module):
         self.sizes = spatial_plan(height, width, len(ups))
         targets = dict(zip(ups, self.sizes[1:]))
 
-        self.const = nn.Parameter(torch.randn(cin0, *self.sizes[0]))
-        self.project = EqLinear(w_dim, cin0)
-        block = dict(w_dim=w_dim, clamp=clamp, magnitude_beta=magnitude_beta)
-        self.temporal_blocks = nn.ModuleList(
-            SynthesisBlock(a, b, kt=3, size=targets.get(("T", k)), **block)
-            for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
-        self.frame_blocks = nn.ModuleList(
-            SynthesisBlock(a, b, kt=1, size=targets.get(("F", k)), **block)
-            for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
-        self.to_rgb = ModConv3d(fch[-1], 3, w_dim, (1, 1, 1), demodulate=False, activation="linear",
-                                magnitude_beta=magnitude_beta)
+        if synthesis == "batchnorm":
+            self._plain_layers(w_dim, cin0, ch, fch, targets)
+        else:
+            self.const = nn.Parameter(torch.randn(cin0, *self.sizes[0]))
+            self.project = EqLinear(w_dim, cin0)
+            block = dict(w_dim=w_dim, clamp=clamp, magnitude_beta=magnitude_beta)
+            self.temporal_blocks = nn.ModuleList(
+                SynthesisBlock(a, b, kt=3, size=targets.get(("T", k)), **block)
+                for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
+            self.frame_blocks = nn.ModuleList(
+                SynthesisBlock(a, b, kt=1, size=targets.get(("F", k)), **block)
+                for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
+            self.to_rgb = ModConv3d(fch[-1], 3, w_dim, (1, 1, 1), demodulate=False, activation="linear",
+                                    magnitude_beta=magnitude_beta)
 
         # Noise bookkeeping: noise index = frame + pad_left; the right margin depends on T mod stride.
         self._pad_left = -self._w_plan(self.temporal_stride)[0][0][0] + (self.noise.length - 1) // 2
         self.num_extra_noise_frames = max(
             self._noise_needed(t) - t for t in range(self.temporal_stride, 2 * self.temporal_stride))
+
+    def _plain_layers(self, w_dim: int, cin0: int, ch: list[int], fch: list[int], targets: dict) -> None:
+        """The ``batchnorm`` synthesis (see the class docstring): w → every cell of the base grid, plain
+        conv + BatchNorm + ReLU blocks on the same time and space plan, tanh at the output."""
+        h0, w0 = self.sizes[0]
+        self.project = nn.Linear(w_dim, cin0 * h0 * w0)
+        self.project_norm = nn.BatchNorm3d(cin0)
+        self.temporal_blocks = nn.ModuleList(PlainBlock(a, b, kt=3, size=targets.get(("T", k)))
+                                             for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
+        self.frame_blocks = nn.ModuleList(PlainBlock(a, b, kt=1, size=targets.get(("F", k)))
+                                          for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
+        self.to_rgb = nn.Conv3d(fch[-1], 3, (1, 1, 1))
+        with torch.no_grad():  # start from the background colour, as rgb_offset does for the modulated head
+            self.to_rgb.bias.copy_(torch.atanh(self.rgb_offset.clamp(-0.9, 0.9)))
 
     # ---- time bookkeeping -------------------------------------------------------------------------
     def _w_plan(self, num_frames: int) -> tuple[list[Range], list[Range]]:
@@ -226,8 +279,13 @@ class Generator(nn.Module):
 
         top = self.levels - 1
         w_top = w_at(top, *blocks[top])
-        x = self.const[None, :, None] + self.project(w_top.transpose(1, 2)).transpose(1, 2)[..., None, None]
-        x = x * SQRT_HALF
+        if self.synthesis == "batchnorm":
+            b, _, t = w_top.shape
+            x = self.project(w_top.transpose(1, 2)).reshape(b, t, -1, *self.sizes[0]).transpose(1, 2)
+            x = F.leaky_relu(self.project_norm(x), LRELU_SLOPE)
+        else:
+            x = self.const[None, :, None] + self.project(w_top.transpose(1, 2)).transpose(1, 2)[..., None, None]
+            x = x * SQRT_HALF
         for k, block in enumerate(self.temporal_blocks):
             j = top - k
             lo, hi = blocks[j]
@@ -241,6 +299,8 @@ class Generator(nn.Module):
         w_frames = w_at(0, start, start + num_frames - 1)
         for block in self.frame_blocks:
             x = block.finish(block(x, w_frames))
+        if self.synthesis == "batchnorm":
+            return torch.tanh(self.to_rgb(x))
         return self.to_rgb(x, w_frames) * self.rgb_gain + self.rgb_offset.to(x.dtype)[None, :, None, None, None]
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:

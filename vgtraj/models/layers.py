@@ -153,9 +153,12 @@ def upsample_time_linear(x: torch.Tensor) -> torch.Tensor:
     return torch.cat([inter, x[:, :, -1:]], dim=2)
 
 
-def upsample_space(x: torch.Tensor, height: int, width: int) -> torch.Tensor:
-    """×2 bilinear spatial upsampling of [B,C,T,H,W], then centre crop to (height, width)."""
-    x = F.interpolate(x, scale_factor=(1, 2, 2), mode="trilinear", align_corners=False)
+def upsample_space(x: torch.Tensor, height: int, width: int, nearest: bool = False) -> torch.Tensor:
+    """×2 bilinear (or nearest) spatial upsampling of [B,C,T,H,W], then centre crop to (height, width)."""
+    if nearest:
+        x = F.interpolate(x, scale_factor=(1, 2, 2), mode="nearest")
+    else:
+        x = F.interpolate(x, scale_factor=(1, 2, 2), mode="trilinear", align_corners=False)
     return center_crop(x, height, width)
 
 

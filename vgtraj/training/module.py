@@ -46,6 +46,14 @@ def _parsed_values(options: dict | None) -> dict | None:
     return {k: yaml.safe_load(v) if isinstance(v, str) else v for k, v in options.items()}
 
 
+def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+    """MSGAN's term (Mao et al. 2019): the inverse of how much G's clips differ per unit of noise
+    difference, over pairs made of the batch's two halves. Clips that ignore their noise make it large."""
+    half = video.shape[0] // 2
+    spread = (video[:half] - video[half:2 * half]).abs().mean() / (z[:half] - z[half:2 * half]).abs().mean()
+    return 1.0 / (spread + 1e-5)
+
+
 def step_seed(seed: int, rank: int, iteration: int) -> int:
     return ((seed * 1_000_003 + rank) * 1_000_003 + iteration) % (2**63 - 1)
 
@@ -71,6 +79,8 @@ class VideoGAN(L.LightningModule):
             coarse layout first, which speeds up short runs.
         lr_decay: both learning rates fall linearly to 0 at ``trainer.max_steps`` (a fixed-budget run
             ends on settled weights instead of wherever the last steps threw them).
+        mode_seeking: weight of ``mode_seeking_penalty`` in G's loss (0 = off). The ``batchnorm``
+            synthesis collapses onto one sample without it (README, "Learning, measured").
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -79,7 +89,8 @@ class VideoGAN(L.LightningModule):
                  discriminator: dict | None = None, augment: dict | None = None, lr_g: float = 0.003,
                  lr_d: float = 0.002, beta1: float = 0.0, beta2: float = 0.99, r1_gamma: float = 1.0,
                  r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
-                 blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0):
+                 blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
+                 mode_seeking: float = 0.0):
         super().__init__()
         from vgtraj.models import AugmentConfig, Discriminator
 
@@ -126,15 +137,16 @@ class VideoGAN(L.LightningModule):
 
         return augment_video(blur_video(video, self.blur_now()), self.augment_cfg, generator=gen)
 
-    def _fake(self, batch: int, gen: torch.Generator) -> torch.Tensor:
-        """G's clips [B,3,train_frames,H,W]: ``gen_frames`` synthesised, a random window per clip kept."""
+    def _fake(self, batch: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """(G's clips [B,3,train_frames,H,W], their noise): ``gen_frames`` synthesised, a random window
+        per clip kept."""
         h = self.hparams
         z = self.G.make_noise(batch, h.gen_frames, generator=gen, device=self.device)
         video = self.G(z)
         if h.gen_frames == h.train_frames:
-            return video
+            return video, z
         starts = torch.randint(0, h.gen_frames - h.train_frames + 1, (batch,), generator=gen, device=gen.device)
-        return torch.stack([v[:, s:s + h.train_frames] for v, s in zip(video, starts.tolist())])
+        return torch.stack([v[:, s:s + h.train_frames] for v, s in zip(video, starts.tolist())]), z
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["vgtraj"] = {"skipped_clips": self.skipped_clips}
@@ -165,7 +177,7 @@ class VideoGAN(L.LightningModule):
 
         # One G forward per iteration serves both steps (G's forward is ~15 % of an iteration on CPU):
         # D steps on the detached clips, then G steps through the same graph against the updated D.
-        fake = self._fake(b, gen)
+        fake, z = self._fake(b, gen)
         with self.toggled_optimizer(opt_d):
             logits_fake = self.D(self._augment(fake.detach(), gen)).float()
             logits_real = self.D(self._augment(real, gen)).float()
@@ -178,6 +190,8 @@ class VideoGAN(L.LightningModule):
         with self.toggled_optimizer(opt_g):
             logits_gen = self.D(self._augment(fake, gen)).float()
             loss_g = F.softplus(-logits_gen).mean()
+            if h.mode_seeking > 0 and b >= 2:
+                loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z)
             opt_g.zero_grad(set_to_none=True)
             self.manual_backward(loss_g)
             opt_g.step()
