@@ -118,12 +118,13 @@ class SynthesisBlock(nn.Module):
 
 class PlainBlock(nn.Module):
     """The ``batchnorm`` synthesis's block: two plain (kt×3×3) convs, valid in time, each followed by
-    BatchNorm and (the first) ReLU, then an optional spatial ×2. Same interface as ``SynthesisBlock``
-    (``w`` is not used: in this synthesis w enters once, at the input)."""
+    BatchNorm (the first also by leaky ReLU), then an optional nearest spatial ×2. Same interface as
+    ``SynthesisBlock``; ``finish`` applies the second activation (``w`` is not used: in this synthesis
+    w enters once, at the input)."""
 
     def __init__(self, cin: int, cout: int, kt: int, size: tuple[int, int] | None):
         super().__init__()
-        self.size, self.kt = size, kt
+        self.size = size
         self.conv0 = nn.Conv3d(cin, cout, (kt, 3, 3), padding=(0, 1, 1))
         self.norm0 = nn.BatchNorm3d(cout)
         self.conv1 = nn.Conv3d(cout, cout, (kt, 3, 3), padding=(0, 1, 1))
@@ -213,8 +214,8 @@ class Generator(nn.Module):
             self._noise_needed(t) - t for t in range(self.temporal_stride, 2 * self.temporal_stride))
 
     def _plain_layers(self, w_dim: int, cin0: int, ch: list[int], fch: list[int], targets: dict) -> None:
-        """The ``batchnorm`` synthesis (see the class docstring): w → every cell of the base grid, plain
-        conv + BatchNorm + ReLU blocks on the same time and space plan, tanh at the output."""
+        """The ``batchnorm`` synthesis (see the module docstring): w → every cell of the base grid, plain
+        conv + BatchNorm + leaky-ReLU blocks on the same time and space plan, tanh at the output."""
         h0, w0 = self.sizes[0]
         self.project = nn.Linear(w_dim, cin0 * h0 * w0)
         self.project_norm = nn.BatchNorm3d(cin0)
