@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 from vgtraj.errors import VgtrajError
 from vgtraj.models import Discriminator, Generator, count_params, spatial_plan
@@ -186,6 +187,22 @@ def test_discriminator_one_logit_per_clip(hw, frames, clip, square):
     assert D.padded == ((max(hw),) * 2 if square else hw)
     (grad,) = torch.autograd.grad(logits[0], video)  # clip 0's logit sees clip 0 only
     assert grad[0].abs().sum() > 0 and not grad[1:].any()
+
+
+@pytest.mark.parametrize("shape", [(2, 3, 16, 32, 18), (1, 2, 7, 9, 5), (2, 1, 8, 4, 4)])
+@pytest.mark.parametrize("time", [False, True])
+def test_downsample_fir_is_the_separable_1331_filter_with_stride_two(shape, time):
+    """The slice-and-add filter equals a depthwise conv with the [1,3,3,1]/8 outer-product kernel."""
+    from vgtraj.models.layers import downsample_fir
+
+    x = torch.randn(shape, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    f = torch.tensor([1.0, 3.0, 3.0, 1.0], dtype=torch.float64) / 8
+    ft = f if time else torch.ones(1, dtype=torch.float64)
+    kernel = (ft[:, None, None] * f[None, :, None] * f[None, None, :])[None, None].expand(shape[1], 1, -1, -1, -1)
+    want = F.conv3d(x, kernel, stride=(2 if time else 1, 2, 2), padding=(1 if time else 0, 1, 1), groups=shape[1])
+    got = downsample_fir(x, time)
+    assert got.shape == want.shape
+    assert torch.allclose(got, want, atol=1e-12)
 
 
 def test_discriminator_gradients_reach_every_parameter_and_input():

@@ -39,9 +39,9 @@ class DBlock(nn.Module):
         self.down_time = down_time
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = downsample_fir(self.conv1(self.conv0(x)), self.down_time, self.training)
+        y = downsample_fir(self.conv1(self.conv0(x)), self.down_time)
         y = activate(y + self.bias.to(y.dtype)[None, :, None, None, None], "lrelu")
-        skip = self.skip(downsample_fir(x, self.down_time, self.training))
+        skip = self.skip(downsample_fir(x, self.down_time))
         return (y + skip) * (1 / math.sqrt(2))
 
 

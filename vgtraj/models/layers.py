@@ -170,16 +170,18 @@ def center_crop(x: torch.Tensor, height: int, width: int) -> torch.Tensor:
     return x[..., top: top + height, left: left + width]
 
 
-_FIR_1331 = torch.tensor([1.0, 3.0, 3.0, 1.0]) / 8.0
+def downsample_fir(x: torch.Tensor, time: bool) -> torch.Tensor:
+    """×2 downsampling of [B,C,T,H,W] in space (and time if asked) with the separable [1,3,3,1]/8 FIR
+    (zero padding 1, stride 2: n → n // 2 per axis).
 
-
-def downsample_fir(x: torch.Tensor, time: bool, training: bool = False) -> torch.Tensor:
-    """×2 downsampling of [B,C,T,H,W] in space (and time if asked) with the separable [1,3,3,1] FIR."""
-    f = _FIR_1331.to(device=x.device, dtype=x.dtype)
-    ft = f if time else torch.ones(1, device=x.device, dtype=x.dtype)
-    kernel = ft[:, None, None] * f[None, :, None] * f[None, None, :]
-    c = x.shape[1]
-    weight = kernel[None, None].expand(c, 1, *kernel.shape)
-    padding = (1 if time else 0, 1, 1)
-    stride = (2 if time else 1, 2, 2)
-    return F.conv3d(conv_layout(x, training), weight, stride=stride, padding=padding, groups=c)
+    Strided slices and adds, one axis at a time, rather than a depthwise conv3d: on CPU that conv's
+    backward was about half of D's forward+backward at the probe's widths (torch profiler, batch 32
+    at 32×18×16).
+    """
+    dims = (2, 3, 4) if time else (3, 4)
+    x = F.pad(x, [p for d in (4, 3, 2) for p in ((1, 1) if d in dims else (0, 0))])  # last dim first
+    for d in dims:
+        n = (x.shape[d] - 4) // 2 + 1
+        taps = [x[(slice(None),) * d + (slice(k, k + 2 * n - 1, 2),)] for k in range(4)]
+        x = (taps[0] + taps[3]) * 0.125 + (taps[1] + taps[2]) * 0.375
+    return x
