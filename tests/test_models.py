@@ -21,12 +21,15 @@ def one_thread():
 def tiny_generator(height=24, width=14, seed=0, **kwargs):
     """In eval mode, as generation uses G_ema (training mode moves the magnitude EMAs every call). The
     ``batchnorm`` synthesis first gets running statistics from a few training-mode passes, as it would
-    in training: at their initial (0, 1) the default-initialised convs shrink every sample to one colour."""
+    in training: at their initial (0, 1) the default-initialised convs shrink every sample to one colour.
+    Its w biases (zero at initialisation) are made random, so the tests see w enter at every level."""
     torch.manual_seed(seed)
     G = Generator(height, width, width_mult=1 / 16, noise_channels=2, filters_per_channel=8, w_dim=32,
                   min_period=4, max_period=32, **kwargs)
     if G.synthesis == "batchnorm":
         with torch.no_grad():
+            for block in [*G.temporal_blocks, *G.frame_blocks]:
+                block.w_bias.weight.normal_(0.0, 0.3)
             for k in range(20):
                 G(noise(G, 4, 8, 1000 + k))
     return G.eval()
@@ -75,14 +78,16 @@ def test_magnitude_ema_moves_in_training_only_and_eval_is_batch_independent():
     torch.testing.assert_close(together, alone, atol=1e-5, rtol=0)
 
 
-def test_generator_starts_from_the_background_colour():
-    """rgb_offset: at initialisation the frame is the background plus small deviations."""
-    G = tiny_generator(rgb_offset=(1.0, 1.0, 1.0))
+@pytest.mark.parametrize("synthesis", ["modulated", "batchnorm"])
+def test_generator_starts_from_the_background_colour(synthesis):
+    """rgb_offset: at initialisation the frame is the background plus small deviations (both heads are
+    linear, so white is not at the flat end of a tanh)."""
+    G = tiny_generator(rgb_offset=(1.0, 1.0, 1.0), synthesis=synthesis)
     with torch.no_grad():
         video = G.eval()(noise(G, 2, 8, 0))
     assert abs(float(video.mean()) - 1.0) < 0.3
     with torch.no_grad():
-        assert abs(float(tiny_generator()(noise(G, 2, 8, 0)).mean())) < 0.3
+        assert abs(float(tiny_generator(synthesis=synthesis)(noise(G, 2, 8, 0)).mean())) < 0.3
 
 
 @pytest.mark.parametrize("hw,frames", [((96, 54), 3), ((58, 32), 17), ((20, 36), 33), ((5, 3), 1)])
@@ -141,7 +146,6 @@ def test_batchnorm_synthesis_uses_running_statistics_in_eval_and_batch_statistic
         together = G(z)
         alone = torch.cat([G(z[i:i + 1]) for i in range(3)])
         torch.testing.assert_close(together, alone, atol=1e-5, rtol=0)
-        assert together.abs().max() <= 1.0  # tanh output
         before = G.project_norm.running_var.clone()
         G.train()
         trained = G(z)

@@ -1,7 +1,8 @@
 # demo: the `make demo` run on CPU. A fixed number of iterations, so the same command gives the same
-# model on any machine (about 12 minutes on 2 vCPUs); frames at the cpu raster (32x18, conf/raster/cpu.yaml).
-# The network is the probe's (conf/train/probe.yaml), chosen with `vgtraj bench capacity` and
-# `vgtraj bench learn` (numbers in the README, "Learning, measured").
+# model on any machine; frames at the cpu raster (32x18, conf/raster/cpu.yaml).
+# The network is the probe's (conf/train/probe.yaml): the BatchNorm synthesis at width 1/8 with mode
+# seeking, chosen with `vgtraj bench capacity` and `vgtraj bench learn` (numbers in the README,
+# "Learning, measured").
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
 #   vgtraj train --config demo --data.shards runs/demo/shards
@@ -13,23 +14,26 @@ trainer:
   log_every_n_steps: 25
   default_root_dir: runs/demo/train
 model:
-  width_mult: 0.25
+  width_mult: 0.125
+  beta1: 0.5
   gen_frames: 16
-  lr_g: 0.0025
+  lr_g: 0.0002
   lr_d: 0.002
+  mode_seeking: 0.02
   r1_gamma: 1.0
   r1_interval: 16
   ema_half_life_kimg: 0.5
   ema_rampup_kimg: 0.05
   generator: {filters_per_channel: 16, w_dim: 128, min_period: [8, 16], max_period: [64, 128],
-              frame_channels: [128, 128, 128, 128], rgb_gain: 1.0}
+              frame_channels: [128, 128, 128, 128], rgb_gain: 1.0,
+              synthesis: batchnorm}
   discriminator: {rgb_channels: 128, square: false, mbstd_group: 4, epilogue_channels: 512, dense_channels: 512,
                   epilogue_layers: 2}
   augment: {color: false, translation: 0.0, cutout: 0.0, time_stretch: false}
 data:
   shards: runs/demo/shards
   clip_frames: 16
-  batch_size: 8
+  batch_size: 16
   num_workers: 1
   shuffle_buffer: 256
 run:

@@ -18,11 +18,13 @@ skip, sum × √0.5, then upsampling, then bias + leaky ReLU and a clamp at ±25
 normalises its input by a running magnitude EMA (``ModConv3d``).
 
 ``synthesis="batchnorm"`` is a measured deviation for short CPU runs: the same time and space plan, but w
-enters once (projected onto every cell of the base grid at the top level's rate) and the blocks are plain
-convs with BatchNorm and leaky ReLU, nearest ×2 in space, tanh out (``PlainBlock``). On the toy probe at
-batch 32, width 1/8 it draws a crisp, centred, car-sized ego within 300-800 iterations, which the
-modulated network never did in 1,500; alone it collapses onto one sample, with ``model.mode_seeking``
-0.02 it stays diverse (README, "Learning, measured"). In eval mode BatchNorm is a fixed per-channel
+is projected onto every cell of the base grid at the top level's rate, every block adds a per-channel
+bias from w at its own rate, and the blocks are plain convs with BatchNorm and leaky ReLU, nearest ×2 in
+space, a linear 1×1 conv out (``PlainBlock``). On the toy probe it draws a crisp, centred, car-sized ego
+within a few hundred iterations, which the modulated network never did in 1,500; alone it collapses onto
+one sample, with ``model.mode_seeking`` it stays diverse. A tanh output drew almost no lanes: once white,
+a background pixel sat at tanh's flat end (median pre-activation 2.3, gradient 0.04), so it hardly moved
+towards the lane grey (README, "Learning, measured"). In eval mode BatchNorm is a fixed per-channel
 affine map, so clips do not depend on their batch and chunked synthesis stays exact.
 """
 
@@ -118,20 +120,26 @@ class SynthesisBlock(nn.Module):
 
 class PlainBlock(nn.Module):
     """The ``batchnorm`` synthesis's block: two plain (kt×3×3) convs, valid in time, each followed by
-    BatchNorm (the first also by leaky ReLU), then an optional nearest spatial ×2. Same interface as
-    ``SynthesisBlock``; ``finish`` applies the second activation (``w`` is not used: in this synthesis
-    w enters once, at the input)."""
+    BatchNorm (the first also by a per-channel bias from w at the block's rate, then leaky ReLU), then an
+    optional nearest spatial ×2. Same interface as ``SynthesisBlock``; ``finish`` applies the second
+    activation. The w bias starts at zero, so at initialisation only the input projection sees w."""
 
-    def __init__(self, cin: int, cout: int, kt: int, size: tuple[int, int] | None):
+    def __init__(self, cin: int, cout: int, w_dim: int, kt: int, size: tuple[int, int] | None):
         super().__init__()
         self.size = size
+        self.kt = kt
         self.conv0 = nn.Conv3d(cin, cout, (kt, 3, 3), padding=(0, 1, 1))
         self.norm0 = nn.BatchNorm3d(cout)
+        self.w_bias = nn.Linear(w_dim, cout)
+        nn.init.zeros_(self.w_bias.weight)
+        nn.init.zeros_(self.w_bias.bias)
         self.conv1 = nn.Conv3d(cout, cout, (kt, 3, 3), padding=(0, 1, 1))
         self.norm1 = nn.BatchNorm3d(cout)
 
     def forward(self, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-        x = F.leaky_relu(self.norm0(self.conv0(conv_layout(x, self.training))), LRELU_SLOPE)
+        c = self.kt // 2
+        bias = self.w_bias(w[:, :, c: w.shape[2] - c].transpose(1, 2)).transpose(1, 2)[..., None, None]
+        x = F.leaky_relu(self.norm0(self.conv0(conv_layout(x, self.training))) + bias, LRELU_SLOPE)
         x = self.norm1(self.conv1(x))
         return upsample_space(x, *self.size, nearest=True) if self.size is not None else x
 
@@ -215,17 +223,17 @@ class Generator(nn.Module):
 
     def _plain_layers(self, w_dim: int, cin0: int, ch: list[int], fch: list[int], targets: dict) -> None:
         """The ``batchnorm`` synthesis (see the module docstring): w → every cell of the base grid, plain
-        conv + BatchNorm + leaky-ReLU blocks on the same time and space plan, tanh at the output."""
+        conv + BatchNorm + leaky-ReLU blocks on the same time and space plan, a linear 1×1 conv out."""
         h0, w0 = self.sizes[0]
         self.project = nn.Linear(w_dim, cin0 * h0 * w0)
         self.project_norm = nn.BatchNorm3d(cin0)
-        self.temporal_blocks = nn.ModuleList(PlainBlock(a, b, kt=3, size=targets.get(("T", k)))
+        self.temporal_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=3, size=targets.get(("T", k)))
                                              for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
-        self.frame_blocks = nn.ModuleList(PlainBlock(a, b, kt=1, size=targets.get(("F", k)))
+        self.frame_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=1, size=targets.get(("F", k)))
                                           for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
         self.to_rgb = nn.Conv3d(fch[-1], 3, (1, 1, 1))
         with torch.no_grad():  # start from the background colour, as rgb_offset does for the modulated head
-            self.to_rgb.bias.copy_(torch.atanh(self.rgb_offset.clamp(-0.9, 0.9)))
+            self.to_rgb.bias.copy_(self.rgb_offset)
 
     # ---- time bookkeeping -------------------------------------------------------------------------
     def _w_plan(self, num_frames: int) -> tuple[list[Range], list[Range]]:
@@ -301,7 +309,7 @@ class Generator(nn.Module):
         for block in self.frame_blocks:
             x = block.finish(block(x, w_frames))
         if self.synthesis == "batchnorm":
-            return torch.tanh(self.to_rgb(x))
+            return self.to_rgb(x)
         return self.to_rgb(x, w_frames) * self.rgb_gain + self.rgb_offset.to(x.dtype)[None, :, None, None, None]
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:

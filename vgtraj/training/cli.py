@@ -75,7 +75,7 @@ def register(commands, bench) -> None:
     blearn.add_argument("--minutes", type=float, default=None, help="also stop training after this many minutes")
     blearn.add_argument("--config", default="probe", help="training preset")
     blearn.add_argument("--raster", default="cpu", help="raster preset of the toy clips")
-    blearn.add_argument("--clips", type=int, default=1024, help="toy clips to train on")
+    blearn.add_argument("--clips", type=int, default=8192, help="toy clips to train on (1,024 let D memorise them)")
     blearn.add_argument("--samples", type=int, default=64, help="clips read on each side")
     blearn.add_argument("--seed", type=int, default=0, help="toy scenes and sampling seed")
     blearn.add_argument("--json", action="store_true", help="(output is always JSON; accepted for symmetry)")

@@ -108,7 +108,7 @@ def untrained_samples(preset: str, shards: Path, num: int, seed: int) -> np.ndar
 
 
 def run_probe(out: str | Path, iterations: int | None = None, minutes: float | None = None,
-              preset: str = "probe", raster: str = "cpu", clips: int = 1024, samples: int = 64, seed: int = 0,
+              preset: str = "probe", raster: str = "cpu", clips: int = 8192, samples: int = 64, seed: int = 0,
               extra: list[str] | None = None) -> dict:
     """Build the toy set, train, sample, read; returns the JSON record (also written to out/learn.json)."""
     import yaml
