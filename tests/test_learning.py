@@ -94,17 +94,21 @@ def test_probe_gan_improves_over_initialisation(tmp_path):
     """A short run of the real GAN on toy traffic: samples move from noise towards the real structure."""
     from vgtraj.training.probe import run_probe
 
-    result = run_probe(tmp_path, iterations=60, clips=128, samples=16, extra=[
+    # 250 iterations: at 60 the BatchNorm synthesis's G_ema still draws a white canvas (as at initialisation);
+    # at 250 it read ego 0.63, agents 1.81 per frame, lane share 0.095, diversity 0.57 (5 min on 2 vCPUs).
+    result = run_probe(tmp_path, iterations=250, clips=128, samples=16, extra=[
         "--run.wandb", "false", "--trainer.enable_progress_bar", "false", "--samples.every", "1000",
         "--scene_eval.every", "0"])
-    assert result["iterations"] == 60
+    assert result["iterations"] == 250
     real, gen, init = result["real"], result["generated"], result["initial"]
     assert (tmp_path / "real").is_dir() and list((tmp_path / "generated").glob("gen-*.tar"))
     assert real["ego_present"] > 0.9 and real["lane_share"] > 0.1 and real["agents_per_frame"] > 1
-    # closer to the real lane share and ego than the untrained generator
+    # closer to the real structure than the untrained generator, which draws one blank canvas
     assert abs(gen["lane_share"] - real["lane_share"]) < abs(init["lane_share"] - real["lane_share"])
-    assert gen["ego_present"] >= init["ego_present"]
-    assert gen["diversity"] > 0.05  # not one sample for every noise
+    assert abs(gen["background_share"] - real["background_share"]) < abs(init["background_share"] - real["background_share"])
+    assert gen["ego_present"] > init["ego_present"] + 0.3
+    assert gen["agents_per_frame"] > 0.3
+    assert gen["diversity"] > 0.2  # not one sample for every noise
 
 
 def test_mode_seeking_penalty_grows_as_clips_stop_depending_on_their_noise():

@@ -10,7 +10,7 @@ seed_everything: 0
 trainer:
   accelerator: cpu
   devices: 1
-  max_steps: 1000
+  max_steps: 750
   log_every_n_steps: 25
   default_root_dir: runs/demo/train
 model:
