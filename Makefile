@@ -11,7 +11,7 @@ CKPT ?=
 PRESET ?= demo
 DATA ?= $(WORK)/shards
 
-.PHONY: help setup test test-fast lint demo train eval bench-gpu clean
+.PHONY: help setup test test-slow test-all lint demo train eval bench-gpu clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  \033[36m%-12s\033[0m %s\n", $$1, $$2}'
@@ -27,11 +27,14 @@ $(STAMP): pyproject.toml constraints.txt
 
 setup: $(STAMP) ## create .venv and install vgtraj (TORCH=... overrides the pinned CPU build)
 
-test: $(STAMP) ## run the whole test suite (< 10 min on 2 vCPUs)
-	$(BIN)/pytest -q
-
-test-fast: $(STAMP) ## tests without the slow end-to-end ones
+test: $(STAMP) ## the test suite without the slow end-to-end checks (< 10 min on 2 vCPUs)
 	$(BIN)/pytest -q -m "not slow"
+
+test-slow: $(STAMP) ## the slow end-to-end checks (the GAN probe, ~5 min); CI runs them after `make test`
+	$(BIN)/pytest -q -m slow
+
+test-all: $(STAMP) ## both
+	$(BIN)/pytest -q
 
 lint: $(STAMP) ## ruff
 	$(BIN)/ruff check vgtraj tests
