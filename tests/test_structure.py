@@ -41,6 +41,20 @@ def test_blank_noise_and_collapsed_sets_score_differently(real):
     assert collapsed["diversity"] == 0 and collapsed["ego_present"] > 0.95
     frozen = structural_stats(np.repeat(arr[:, :1], arr.shape[1], 1), meta, reference=stats)
     assert frozen["temporal_l1"] == 0 and stats["temporal_l1"] > 0
+    assert frozen["temporal_change"] == 0 and stats["temporal_change"] > 0
+
+
+def test_a_shimmer_is_not_motion(real):
+    """Frozen clips whose every pixel wavers by a few grey levels change as much by L1 as the real ones
+    move, but no pixel changes visibly; the real clips' agents do."""
+    arr, meta, stats = real
+    frozen = np.repeat(arr[:, :1], arr.shape[1], 1).astype(np.int16)
+    wobble = np.random.default_rng(0).integers(-8, 9, frozen.shape[:-1])[..., None]
+    shimmer = structural_stats(np.clip(frozen + wobble, 0, 255).astype(np.uint8), meta, reference=stats)
+    assert shimmer["temporal_l1"] > stats["temporal_l1"]
+    assert shimmer["temporal_change"] == 0
+    moving = structural_stats(arr, meta, reference=stats)
+    assert moving["temporal_change"] == stats["temporal_change"] > 0.001
 
 
 def test_ego_must_have_the_size_of_a_car(real):

@@ -160,7 +160,7 @@ def pdf_rows(pdfs: dict[str, dict]) -> list[list]:
 
 
 STRUCTURE_KEYS = ("agents_per_frame", "ego_present", "lane_share", "lights_per_frame", "unknown_per_frame",
-                  "diversity", "temporal_l1")
+                  "diversity", "temporal_l1", "temporal_change")
 
 
 def eval_scalars(result: dict) -> dict:

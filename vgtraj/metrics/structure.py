@@ -17,6 +17,10 @@ Measures (the palette is the clip meta's, else the paper's):
   time index; ``diversity`` is that figure over the ``reference`` set's (real clips: ~1; samples
   collapsed onto one clip: ~0). ``temporal_l1``: the same between consecutive frames of one clip
   (frozen clips: 0).
+* ``temporal_change``: share of pixels whose colour changes from one frame to the next by more than
+  ``lane_tol`` in some channel: the motion a detector can see. ``temporal_l1`` cannot tell motion from
+  shimmer: a generator whose agents stood still but whose whole canvas wavered by a few grey levels
+  read 0.88x the real clips' ``temporal_l1`` and 0.13x their ``temporal_change``.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import numpy as np
 from vgtraj.errors import InputError
 
 KEYS = ("clips", "frames", "agents_per_frame", "ego_present", "lane_share", "background_share", "lights_per_frame",
-        "unknown_per_frame", "pairwise_l1", "temporal_l1", "diversity")
+        "unknown_per_frame", "pairwise_l1", "temporal_l1", "temporal_change", "diversity")
 
 
 @dataclass
@@ -74,7 +78,7 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
     near = _near_colour(clips, lane, cfg.lane_tol)
     background = _near_colour(clips, np.asarray(pal["background"], np.int16), cfg.lane_tol)
     pair = _pairwise_l1(clips, cfg)
-    temporal = float(np.abs(np.diff(clips.astype(np.int16), axis=1)).mean() / 255.0) if t > 1 else 0.0
+    temporal, changed = _temporal(clips, cfg.lane_tol)
     diversity = None
     if reference is not None and reference.get("pairwise_l1"):
         diversity = pair / reference["pairwise_l1"] if pair is not None else None
@@ -83,6 +87,7 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
         "agents_per_frame": counts[AGENT] / frames, "ego_present": ego_frames / frames,
         "lane_share": float(near.mean()), "background_share": float(background.mean()), "lights_per_frame": counts[LIGHT] / frames,
         "unknown_per_frame": counts[UNKNOWN] / frames, "pairwise_l1": pair, "temporal_l1": temporal,
+        "temporal_change": changed,
         "diversity": diversity,
     }
 
@@ -93,6 +98,19 @@ def _near_colour(clips: np.ndarray, colour: np.ndarray, tol: int) -> np.ndarray:
     for k in range(3):
         near &= np.abs(clips[..., k].astype(np.int16) - int(colour[k])) <= tol
     return near
+
+
+def _temporal(clips: np.ndarray, tol: int) -> tuple[float, float]:
+    """(mean |frame t+1 - frame t| / 255, share of pixels whose change exceeds ``tol`` in some channel)."""
+    if clips.shape[1] < 2:
+        return 0.0, 0.0
+    total, changed = 0.0, 0
+    for clip in clips:  # one clip at a time: an int16 copy of the whole set would be 2x its size
+        step = np.abs(np.diff(clip.astype(np.int16), axis=0))
+        total += float(step.mean())
+        changed += int(np.count_nonzero(step.max(axis=-1) > tol))
+    steps = clips.shape[0] * (clips.shape[1] - 1) * clips.shape[2] * clips.shape[3]
+    return total / len(clips) / 255.0, changed / steps
 
 
 def _check(clips) -> np.ndarray:

@@ -170,7 +170,7 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
     ax.set_title("JSD per feature", fontsize=9)
     for ax, keys, title in ((axes[2], ("agents_per_frame", "lights_per_frame", "unknown_per_frame"),
                              "objects per frame (dashed: real)"),
-                            (axes[3], ("ego_present", "lane_share", "diversity", "temporal_l1"),
+                            (axes[3], ("ego_present", "lane_share", "diversity", "temporal_change"),
                              "ego present, lane share, diversity (dashed: real)")):
         for i, name in enumerate(keys):
             color = f"C{i}"

@@ -26,12 +26,13 @@ log = logging.getLogger(__name__)
 # A sample set "shows traffic" when, against the real toy clips: the ego is drawn in at least half as
 # many frames, lanes cover at least half the share on a canvas at least half as often background-white
 # (a pale-grey canvas is not a lane), agents per frame are within a factor of two, the samples differ
-# from each other at least half as much as real clips do (no collapse to one), and frames change from
-# one to the next within a factor of two of the real clips (frozen samples score 0, flickering ones
-# several times the real figure).
+# from each other at least half as much as real clips do (no collapse to one), and the share of pixels
+# that visibly change from one frame to the next is within a factor of two of the real clips' (frozen
+# samples score 0, flickering ones several times the real figure; a low shimmer of the whole canvas
+# does not count as motion, see ``temporal_change``).
 CHECKS = {"ego_present": 0.5, "lane_share": 0.5, "background_share": 0.5, "agents_per_frame": 0.5,
-          "diversity": 0.5, "temporal_l1": 0.5}
-TWO_SIDED = frozenset({"agents_per_frame", "temporal_l1"})  # also fail above 1 / floor
+          "diversity": 0.5, "temporal_change": 0.5}
+TWO_SIDED = frozenset({"agents_per_frame", "temporal_change"})  # also fail above 1 / floor
 
 
 def build_toy_shards(out: Path, raster: str, clips: int, frames: int, seed: int, per_shard: int = 64) -> dict:
