@@ -20,7 +20,7 @@ model:
   lr_g: 0.0002
   lr_d: 0.002
   mode_seeking: 0.02
-  r1_gamma: 1.0
+  r1_gamma: 0.1
   r1_interval: 16
   ema_half_life_kimg: 0.5
   ema_rampup_kimg: 0.05

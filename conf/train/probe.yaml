@@ -5,7 +5,7 @@ seed_everything: 0
 trainer:
   accelerator: cpu
   devices: 1
-  max_steps: 1400
+  max_steps: 1150
   log_every_n_steps: 25
   enable_model_summary: false
   default_root_dir: runs/probe/train
@@ -16,7 +16,7 @@ model:
   lr_g: 0.0002
   lr_d: 0.002
   mode_seeking: 0.02
-  r1_gamma: 1.0
+  r1_gamma: 0.1
   r1_interval: 16
   ema_half_life_kimg: 0.5
   ema_rampup_kimg: 0.05
