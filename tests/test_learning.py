@@ -12,7 +12,6 @@ import pytest
 import torch
 
 from vgtraj.cli import main
-from vgtraj.errors import VgtrajError
 from vgtraj.raster.config import load_raster_config
 from vgtraj.sources.toy import toy_clips, toy_scenarios
 from vgtraj.training.capacity import fit_clips
@@ -112,40 +111,14 @@ def test_probe_gan_improves_over_initialisation(tmp_path):
     assert gen["diversity"] > 0.2  # not one sample for every noise
 
 
-@pytest.mark.parametrize("distance", ["l1", "rms"])
-def test_mode_seeking_penalty_grows_as_clips_stop_depending_on_their_noise(distance):
+def test_mode_seeking_penalty_grows_as_clips_stop_depending_on_their_noise():
     from vgtraj.training.module import mode_seeking_penalty
 
     z = torch.randn(8, 4, 20, generator=torch.Generator().manual_seed(0))
     diverse = torch.randn(8, 3, 4, 6, 5, generator=torch.Generator().manual_seed(1))
     collapsed = diverse[:1].expand(8, -1, -1, -1, -1) + 0.01 * diverse
-    assert mode_seeking_penalty(collapsed, z, distance) > 50 * mode_seeking_penalty(diverse, z, distance)
+    assert mode_seeking_penalty(collapsed, z) > 50 * mode_seeking_penalty(diverse, z)
     video = diverse.clone().requires_grad_(True)
-    mode_seeking_penalty(video, z, distance).backward()  # G gets a gradient that pushes the two halves apart
+    mode_seeking_penalty(video, z).backward()  # G gets a gradient that pushes the two halves apart
     step = -video.grad
     assert ((video[:4] - video[4:]) * (step[:4] - step[4:])).sum() > 0
-
-
-def test_rms_mode_seeking_leaves_pixels_that_agree_alone():
-    """L1 pushes a pixel where the two clips differ by 0.001 as hard as one where they differ by 1 (the
-    frame-to-frame shimmer it caused); RMS pushes in proportion to the difference."""
-    from vgtraj.training.module import mode_seeking_penalty
-
-    z = torch.randn(2, 4, 20, generator=torch.Generator().manual_seed(0))
-    video = torch.zeros(2, 3, 2, 4, 4)
-    video[1, :, :, 0, 0] = 0.001  # nearly equal here
-    video[1, :, :, 3, 3] = 1.0  # apart here
-    push = {}
-    for distance in ("l1", "rms"):
-        v = video.clone().requires_grad_(True)
-        mode_seeking_penalty(v, z, distance).backward()
-        push[distance] = v.grad[1, :, :, 0, 0].abs().mean() / v.grad[1, :, :, 3, 3].abs().mean()
-    assert push["l1"] > 0.99
-    assert push["rms"] < 0.01
-
-
-def test_mode_seeking_distance_is_checked():
-    from vgtraj.training.module import VideoGAN
-
-    with pytest.raises(VgtrajError, match="mode_seeking_distance"):
-        VideoGAN(raster={"height": 8, "width": 8}, train_frames=4, gen_frames=4, mode_seeking_distance="l2")

@@ -229,24 +229,6 @@ def test_full_width_parameter_counts_within_ten_percent_of_the_reference():
     assert abs(d / 46.4e6 - 1) < 0.10
 
 
-def test_frame_diff_shows_the_discriminator_what_changes_between_frames():
-    """With the colour inputs of the first layer zeroed, a frame_diff D sees only frame differences:
-    every frozen clip looks the same to it, whatever its colours, and a clip with motion does not."""
-    torch.manual_seed(0)
-    D = Discriminator(32, 18, num_frames=16, width_mult=1 / 16, square=False, frame_diff=True).eval()
-    assert D.from_rgb.weight.shape[1] == 6
-    with torch.no_grad():
-        D.from_rgb.weight[:, :3] = 0
-        frame = torch.rand(1, 3, 1, 32, 18) * 2 - 1
-        frozen_a, frozen_b = frame.expand(1, 3, 16, 32, 18), (-frame).expand(1, 3, 16, 32, 18)
-        moving = frozen_a.clone()
-        moving[:, :, 8:, 10:14, 4:8] = -1.0  # a dark box appears half-way
-        assert torch.allclose(D(frozen_a), D(frozen_b))
-        assert not torch.allclose(D(frozen_a), D(moving))
-    plain = Discriminator(32, 18, num_frames=16, width_mult=1 / 16, square=False)
-    assert plain.from_rgb.weight.shape[1] == 3
-
-
 @pytest.mark.parametrize("group", [0, 4])
 def test_minibatch_std_lets_the_logit_see_its_group_and_flags_collapse(group):
     torch.manual_seed(0)

@@ -1,8 +1,9 @@
 # demo: the `make demo` run on CPU. A fixed number of iterations, so the same command gives the same
 # model on any machine; frames at the cpu raster (32x18, conf/raster/cpu.yaml).
 # The network is the probe's (conf/train/probe.yaml): the BatchNorm synthesis at width 1/8 with mode
-# seeking, chosen with `vgtraj bench capacity` and `vgtraj bench learn` (numbers in the README,
-# "Learning, measured").
+# seeking, chosen with `vgtraj bench capacity` and `vgtraj bench learn` (numbers in docs/learning.md).
+# R1 gamma stays 1 here (the probe uses 0.1): on the demo's SUMO clips 0.1 drew 0.18x the real agents
+# per frame at 750 iterations, gamma 1 drew 0.74x.
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
 #   vgtraj train --config demo --data.shards runs/demo/shards
@@ -20,7 +21,7 @@ model:
   lr_g: 0.0002
   lr_d: 0.002
   mode_seeking: 0.02
-  r1_gamma: 0.1
+  r1_gamma: 1.0
   r1_interval: 16
   ema_half_life_kimg: 0.5
   ema_rampup_kimg: 0.05

@@ -1,6 +1,6 @@
 # probe: the learnability probe's network (`vgtraj bench learn`): toy traffic at 32x18, 16 frames, CPU.
-# The BatchNorm synthesis at width 1/8, batch 16, Adam beta1 0.5, lr 0.0002 / 0.002, mode seeking 0.02:
-# the best of the runs in the README's "Learning, measured" (4 of 6 checks at 1,400 iterations).
+# The BatchNorm synthesis at width 1/8, batch 16, Adam beta1 0.5, lr 0.0002 / 0.002, mode seeking 0.02,
+# R1 gamma 0.1: the best of the runs in docs/learning.md (5 of 6 checks at 1,150 iterations; motion missing).
 seed_everything: 0
 trainer:
   accelerator: cpu

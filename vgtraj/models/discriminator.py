@@ -8,11 +8,6 @@ convolutions over time, then two dense layers give one logit. Clips of another l
 ``num_frames`` are resampled to the epilogue's time length (so short test clips work; training uses
 the configured length). Widths at ``width_mult`` 1 are the reference's (46.4M parameters).
 
-``frame_diff`` feeds D each frame's difference from the previous one next to its colours (not in the
-reference): D then sees from its first layer where a clip changes and by how much, so a low shimmer
-over the whole frame, agents that do not move and agents that do all look different to it at once
-(README, "Learning, measured").
-
 ``mbstd_group`` > 1 adds StyleGAN's minibatch standard deviation before the epilogue (not in the
 reference): one channel holding how much the clips of a group differ, so a generator that draws the
 same clip for every noise is easy to tell apart from real data. It mixes clips of a group, so a
@@ -72,7 +67,7 @@ class Discriminator(nn.Module):
     def __init__(self, height: int = 96, width: int = 54, num_frames: int = 128, width_mult: float = 1.0,
                  channels=(64, 128, 256, 512), rgb_channels: int = 32, epilogue_channels: int = 1024,
                  epilogue_layers: int = 4, dense_channels: int = 1024, square: bool = True,
-                 mbstd_group: int = 0, frame_diff: bool = False):
+                 mbstd_group: int = 0):
         super().__init__()
         self.height, self.width, self.num_frames = height, width, num_frames
         self.padded = (max(height, width),) * 2 if square else (height, width)
@@ -89,8 +84,7 @@ class Discriminator(nn.Module):
             return max(1, round(c * width_mult))
 
         ch = [scale(c) for c in channels]
-        self.frame_diff = frame_diff
-        self.from_rgb = EqConv3d(6 if frame_diff else 3, scale(rgb_channels), (1, 1, 1), activation="lrelu")
+        self.from_rgb = EqConv3d(3, scale(rgb_channels), (1, 1, 1), activation="lrelu")
         cins = [scale(rgb_channels)] + ch[:-1]
         self.blocks = nn.ModuleList(
             DBlock(a, b, kt=1 if i == 0 else 5, down_time=i > 0) for i, (a, b) in enumerate(zip(cins, ch)))
@@ -108,8 +102,6 @@ class Discriminator(nn.Module):
             raise VgtrajError(f"discriminator needs at least 8 frames, got {video.shape[2]}")
         pad_h, pad_w = self.padded[0] - self.height, self.padded[1] - self.width
         x = F.pad(video, (pad_w // 2, pad_w - pad_w // 2, pad_h // 2, pad_h - pad_h // 2))
-        if self.frame_diff:  # frame t minus frame t-1; the first frame's difference is 0
-            x = torch.cat([x, torch.cat([torch.zeros_like(x[:, :, :1]), x.diff(dim=2)], dim=2)], dim=1)
         x = self.from_rgb(x)
         for block in self.blocks:
             x = block(x)

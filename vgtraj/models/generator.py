@@ -24,7 +24,7 @@ space, a linear 1×1 conv out (``PlainBlock``). On the toy probe it draws a cris
 within a few hundred iterations, which the modulated network never did in 1,500; alone it collapses onto
 one sample, with ``model.mode_seeking`` it stays diverse. A tanh output drew almost no lanes: once white,
 a background pixel sat at tanh's flat end (median pre-activation 2.3, gradient 0.04), so it hardly moved
-towards the lane grey (README, "Learning, measured"). In eval mode BatchNorm is a fixed per-channel
+towards the lane grey (docs/learning.md). In eval mode BatchNorm is a fixed per-channel
 affine map, so clips do not depend on their batch and chunked synthesis stays exact.
 """
 

@@ -46,25 +46,11 @@ def _parsed_values(options: dict | None) -> dict | None:
     return {k: yaml.safe_load(v) if isinstance(v, str) else v for k, v in options.items()}
 
 
-def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor, distance: str = "l1") -> torch.Tensor:
+def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
     """MSGAN's term (Mao et al. 2019): the inverse of how much G's clips differ per unit of noise
-    difference, over pairs made of the batch's two halves. Clips that ignore their noise make it large.
-
-    ``distance``: ``"l1"`` (MSGAN's mean absolute difference) or ``"rms"``. L1's gradient has the same
-    size at every pixel however little the two clips differ there, so it pushes pixels that should be
-    alike (the background, the lanes) apart by small amounts: a low shimmer from frame to frame. The
-    RMS gradient is proportional to the difference, so it spreads what already differs (where the
-    agents are) and leaves equal pixels alone.
-    """
+    difference, over pairs made of the batch's two halves. Clips that ignore their noise make it large."""
     half = video.shape[0] // 2
-    diff = video[:half] - video[half:2 * half]
-    if distance == "l1":
-        apart = diff.abs().mean()
-    elif distance == "rms":
-        apart = (diff.square().mean() + 1e-12).sqrt()
-    else:
-        raise VgtrajError(f"model.mode_seeking_distance must be 'l1' or 'rms', got {distance!r}")
-    spread = apart / (z[:half] - z[half:2 * half]).abs().mean()
+    spread = (video[:half] - video[half:2 * half]).abs().mean() / (z[:half] - z[half:2 * half]).abs().mean()
     return 1.0 / (spread + 1e-5)
 
 
@@ -94,9 +80,7 @@ class VideoGAN(L.LightningModule):
         lr_decay: both learning rates fall linearly to 0 at ``trainer.max_steps`` (a fixed-budget run
             ends on settled weights instead of wherever the last steps threw them).
         mode_seeking: weight of ``mode_seeking_penalty`` in G's loss (0 = off). The ``batchnorm``
-            synthesis collapses onto one sample without it (README, "Learning, measured").
-        mode_seeking_distance: how ``mode_seeking_penalty`` measures the difference of two clips
-            (``"l1"`` or ``"rms"``).
+            synthesis collapses onto one sample without it (docs/learning.md).
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -106,13 +90,11 @@ class VideoGAN(L.LightningModule):
                  lr_d: float = 0.002, beta1: float = 0.0, beta2: float = 0.99, r1_gamma: float = 1.0,
                  r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
                  blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
-                 mode_seeking: float = 0.0, mode_seeking_distance: str = "l1"):
+                 mode_seeking: float = 0.0):
         super().__init__()
         from vgtraj.models import AugmentConfig, Discriminator
 
         generator, discriminator, augment = (_parsed_values(d) for d in (generator, discriminator, augment))
-        if mode_seeking_distance not in ("l1", "rms"):
-            raise VgtrajError(f"model.mode_seeking_distance must be 'l1' or 'rms', got {mode_seeking_distance!r}")
         if gen_frames < train_frames:
             raise VgtrajError(f"model.gen_frames ({gen_frames}) must be >= train_frames ({train_frames})")
         self.save_hyperparameters()
@@ -209,7 +191,7 @@ class VideoGAN(L.LightningModule):
             logits_gen = self.D(self._augment(fake, gen)).float()
             loss_g = F.softplus(-logits_gen).mean()
             if h.mode_seeking > 0 and b >= 2:
-                loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z, h.mode_seeking_distance)
+                loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z)
             opt_g.zero_grad(set_to_none=True)
             self.manual_backward(loss_g)
             opt_g.step()
