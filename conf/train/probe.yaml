@@ -1,6 +1,7 @@
 # probe: the learnability probe's network (`vgtraj bench learn`): toy traffic at 32x18, 16 frames, CPU.
 # The BatchNorm synthesis at width 1/8, batch 16, Adam beta1 0.5, lr 0.0002 / 0.002, mode seeking 0.02,
-# R1 gamma 0.1: the best of the runs in docs/learning.md (5 of 6 checks at 1,150 iterations; motion missing).
+# R1 gamma 0.1, noise periods of 32-256 frames: the best of the runs in docs/learning.md (all 6 checks at
+# 1,150 iterations, 19 min).
 seed_everything: 0
 trainer:
   accelerator: cpu
@@ -20,7 +21,7 @@ model:
   r1_interval: 16
   ema_half_life_kimg: 0.5
   ema_rampup_kimg: 0.05
-  generator: {filters_per_channel: 16, w_dim: 128, min_period: [8, 16], max_period: [64, 128],
+  generator: {filters_per_channel: 16, w_dim: 128, min_period: [32, 64], max_period: [128, 256],
               frame_channels: [128, 128, 128, 128], rgb_gain: 1.0,
               synthesis: batchnorm}
   discriminator: {rgb_channels: 128, square: false, mbstd_group: 4, epilogue_channels: 512, dense_channels: 512,
