@@ -95,7 +95,8 @@ def test_probe_gan_improves_over_initialisation(tmp_path):
     from vgtraj.training.probe import run_probe
 
     # 250 iterations: at 60 the BatchNorm synthesis's G_ema still draws a white canvas (as at initialisation);
-    # at 250 it read ego 0.63, agents 1.81 per frame, lane share 0.095, diversity 0.57 (5 min on 2 vCPUs).
+    # at 250 it read ego 0.63, agents 1.81 per frame, lane share 0.095, diversity 0.57 (5 min on 2 vCPUs;
+    # that was with R1 gamma 1 and 8-128-frame noise, the probe preset before docs/learning.md's run P).
     result = run_probe(tmp_path, iterations=250, clips=128, samples=16, extra=[
         "--run.wandb", "false", "--trainer.enable_progress_bar", "false", "--samples.every", "1000",
         "--scene_eval.every", "0"])
