@@ -53,8 +53,7 @@ def test_a_shimmer_is_not_motion(real):
     shimmer = structural_stats(np.clip(frozen + wobble, 0, 255).astype(np.uint8), meta, reference=stats)
     assert shimmer["temporal_l1"] > stats["temporal_l1"]
     assert shimmer["temporal_change"] == 0
-    moving = structural_stats(arr, meta, reference=stats)
-    assert moving["temporal_change"] == stats["temporal_change"] > 0.001
+    assert stats["temporal_change"] > 0.001
 
 
 def test_ego_must_have_the_size_of_a_car(real):

@@ -171,7 +171,7 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
     for ax, keys, title in ((axes[2], ("agents_per_frame", "lights_per_frame", "unknown_per_frame"),
                              "objects per frame (dashed: real)"),
                             (axes[3], ("ego_present", "lane_share", "diversity", "temporal_change"),
-                             "ego present, lane share, diversity (dashed: real)")):
+                             "ego present, lane share, diversity, motion (dashed: real)")):
         for i, name in enumerate(keys):
             color = f"C{i}"
             if f"eval/structure/{name}" in curves:
