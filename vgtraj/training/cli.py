@@ -63,6 +63,22 @@ def register(commands, bench) -> None:
     bcap.add_argument("--json", action="store_true", help="(output is always JSON; accepted for symmetry)")
     bcap.set_defaults(func=_bench_capacity)
 
+    bsep = bench.add_parser(
+        "separability", help="can a fresh D tell a checkpoint's G_ema clips from real ones? (JSON)",
+        description="A two-sample test with the run's own D architecture: a fresh D is trained on real clips "
+        "against a fixed set of G_ema clips (no G step, no R1) and scored on held-out clips of both. accuracy "
+        "near 0.5: D cannot see a difference; near 1: it can. A run whose own D loss sat at chance while a fresh "
+        "D separates its samples has a problem in the game, not in D's capacity.")
+    bsep.add_argument("--ckpt", required=True, help="checkpoint (last.ckpt or iter-*.ckpt)")
+    bsep.add_argument("--real", required=True, nargs="+", metavar="SHARDS", help="real shards the run trained on")
+    bsep.add_argument("--num", type=int, default=64, help="clips on each side, half trained on, half held out")
+    bsep.add_argument("--steps", type=int, default=150, help="Adam steps of the fresh D")
+    bsep.add_argument("--batch", type=int, default=16, help="clips per side per step")
+    bsep.add_argument("--lr", type=float, default=None, help="Adam lr (default: the run's model.lr_d)")
+    bsep.add_argument("--seed", type=int, default=0, help="windows, noise and D initialisation seed")
+    bsep.add_argument("--json", action="store_true", help="(output is always JSON; accepted for symmetry)")
+    bsep.set_defaults(func=_bench_separability)
+
     blearn = bench.add_parser(
         "learn", help="learnability probe: train the GAN on toy traffic, read its samples (JSON)",
         description="Renders toy traffic (straight lanes, the ego, 1-3 moving cars) through the rasterizer into "
@@ -338,3 +354,37 @@ def _bench_learn(args) -> int:
                        extra=getattr(args, "extra", []))
     print(json.dumps(result, sort_keys=True))
     return 0 if result["learns_traffic"] else 1
+
+
+def _bench_separability(args) -> int:
+    import itertools
+
+    import torch
+
+    from vgtraj.errors import VgtrajError
+    from vgtraj.shards import iter_clips
+    from vgtraj.training.generate import clip_seed, generator_from_checkpoint, load_checkpoint, synthesize
+    from vgtraj.training.separability import discriminator_factory, fresh_d_accuracy, real_windows
+
+    if args.num < 4 or args.steps < 1:
+        raise VgtrajError("--num must be at least 4 and --steps at least 1")
+    ckpt = load_checkpoint(args.ckpt)
+    make_d, frames = discriminator_factory(ckpt, args.ckpt)
+    G, hparams, info = generator_from_checkpoint(args.ckpt, torch.device("cpu"))
+    try:
+        clips = [c.frames for c in itertools.islice(iter_clips(args.real), args.num)]  # bounded memory
+        real = real_windows(clips, frames, args.num, args.seed)
+    except ValueError as exc:
+        raise VgtrajError(f"{' '.join(args.real)}: {exc}") from None
+    fake = synthesize(G, [clip_seed(args.seed, i) for i in range(args.num)], frames, torch.device("cpu"))
+    if fake.shape[1:] != real.shape[1:]:
+        raise VgtrajError(f"generated clips {fake.shape[1:]} and real windows {real.shape[1:]} differ in shape: "
+                          "are these the shards the run trained on?")
+    beta1 = float(hparams.get("beta1", 0.0))
+    result = fresh_d_accuracy(make_d, real, fake, steps=args.steps, batch=args.batch,
+                              lr=args.lr or float(hparams.get("lr_d", 0.002)),
+                              betas=(beta1, float(hparams.get("beta2", 0.99))), seed=args.seed)
+    result.update(source=args.ckpt, iteration=info["iteration"], frames=frames)
+    print(json.dumps(result, sort_keys=True))
+    return 0
+

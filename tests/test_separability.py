@@ -1,0 +1,50 @@
+"""The separability check: a fresh D separates clips that differ and cannot separate clips that do not."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from scipy.ndimage import uniform_filter
+from test_training_fixtures import box_clip, trained_run
+
+from vgtraj.cli import main
+from vgtraj.models import Discriminator
+from vgtraj.training.separability import fresh_d_accuracy, real_windows
+
+
+def _boxes(n: int, seed: int) -> np.ndarray:
+    return np.stack([box_clip(f"c{i}", 8, 16, 16, seed=seed + i).frames for i in range(n)])
+
+
+def _tiny_d():  # the demo preset's D settings at 16x16x8
+    return Discriminator(height=16, width=16, num_frames=8, width_mult=0.125, square=False, rgb_channels=128,
+                         mbstd_group=4, epilogue_channels=512, dense_channels=512, epilogue_layers=2)
+
+
+def test_a_fresh_d_tells_blurred_clips_from_sharp_ones_but_not_two_draws_of_one_distribution():
+    real = _boxes(32, seed=0)
+    soft = uniform_filter(real, size=(1, 1, 3, 3, 1))  # every edge softened, as a blurry generator draws them
+    differ = fresh_d_accuracy(_tiny_d, real, soft, steps=60, batch=8, seed=0)
+    same = fresh_d_accuracy(_tiny_d, real, _boxes(32, seed=1000), steps=60, batch=8, seed=0)
+    assert differ["accuracy"] >= 0.9, differ
+    assert same["accuracy"] <= 0.75, same
+    assert differ["loss_last"] < differ["loss_first"] and differ["held_out"] == 32
+
+
+def test_real_windows_keep_each_clip_on_one_side_of_the_split():
+    clips = [np.full((12, 2, 2, 3), i, np.uint8) for i in range(10)]
+    windows = real_windows(clips, frames=8, count=20, seed=3)
+    assert windows.shape == (20, 8, 2, 2, 3)
+    train, held_out = {int(w[0, 0, 0, 0]) for w in windows[:10]}, {int(w[0, 0, 0, 0]) for w in windows[10:]}
+    assert train and held_out and not train & held_out
+
+
+def test_bench_separability_reads_a_checkpoint_and_its_shards(tmp_path_factory, capsys):
+    run = trained_run(tmp_path_factory.mktemp("training"))
+    code = main(["bench", "separability", "--ckpt", str(run / "checkpoints" / "last.ckpt"),
+                 "--real", str(run.parent / "shards"), "--num", "8", "--steps", "3", "--batch", "2", "--json"])
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert code == 0
+    assert result["held_out"] == 8 and result["frames"] == 8 and result["iteration"] == 4
+    assert 0.0 <= result["accuracy"] <= 1.0

@@ -1,0 +1,102 @@
+"""Separability check: can a fresh discriminator tell a checkpoint's G_ema clips from real ones?
+
+A classifier two-sample test with the run's own D architecture: a freshly initialised D is trained
+for a few hundred steps on real clips against a *fixed* set of G_ema clips (no generator step, no
+R1), then scored on held-out clips of both. ``accuracy`` near 0.5 means D's architecture cannot see
+a difference; near 1 it can. Read next to the run's own D loss: when a fresh D separates the
+samples in 100 steps while the GAN's D sat at chance (loss ~1.39), the generator keeps escaping D
+during the game, so the fix lies in the game (rates, steps, regularisation), not in D's capacity.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+
+def _to_video(clips: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(clips)).permute(0, 4, 1, 2, 3).float() / 127.5 - 1.0
+
+
+def fresh_d_accuracy(make_d, real: np.ndarray, fake: np.ndarray, steps: int = 150, batch: int = 16,
+                     lr: float = 0.002, betas: tuple[float, float] = (0.5, 0.99), seed: int = 0) -> dict:
+    """Train ``make_d()`` on the first half of uint8 clips ``real``/``fake`` [N,T,H,W,3]; score the rest.
+
+    The loss is the GAN's non-saturating one (softplus), so ``loss_first``/``loss_last`` (means over
+    the first and last tenth of the steps) read on the same scale as the run's ``loss/D``.
+    """
+    torch.manual_seed(seed)
+    n = min(len(real), len(fake))
+    if n < 4:
+        raise ValueError(f"need at least 4 clips on each side, got {len(real)} real and {len(fake)} generated")
+    half = n // 2
+    real_v, fake_v = _to_video(real[:n]), _to_video(fake[:n])
+    D = make_d().train()
+    opt = torch.optim.Adam(D.parameters(), lr=lr, betas=betas)
+    rng = np.random.default_rng(seed)
+    losses = []
+    started = time.perf_counter()
+    for _ in range(steps):
+        r = real_v[rng.integers(0, half, batch)]
+        f = fake_v[rng.integers(0, half, batch)]
+        loss = F.softplus(D(f)).mean() + F.softplus(-D(r)).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    seconds = time.perf_counter() - started
+    D.eval()
+    with torch.no_grad():
+        right = sum(int((D(real_v[i:i + batch]) > 0).sum()) + int((D(fake_v[i:i + batch]) < 0).sum())
+                    for i in range(half, n, batch))
+    tenth = max(1, steps // 10)
+    return {"accuracy": round(right / (2 * (n - half)), 4), "held_out": 2 * (n - half), "trained_on": 2 * half,
+            "steps": steps, "loss_first": round(float(np.mean(losses[:tenth])), 4),
+            "loss_last": round(float(np.mean(losses[-tenth:])), 4), "chance_loss": round(2 * float(np.log(2)), 4),
+            "seconds": round(seconds, 2)}
+
+
+def discriminator_factory(ckpt: dict, path) -> tuple:
+    """(a maker of fresh D's of the checkpoint's architecture, D's clip frames). The architecture comes
+    from the file's hyper-parameters, so it is built on the meta device first and must match the stored
+    D weights' shapes before any memory is allocated (a small file cannot ask for a huge model)."""
+    from vgtraj.errors import InputError
+    from vgtraj.models import Discriminator
+    from vgtraj.training.module import DEFAULT_RASTER, _parsed_values
+
+    hp = ckpt["hyper_parameters"]
+    try:
+        raster = {**DEFAULT_RASTER, **(hp.get("raster") or {})}
+        kwargs = dict(height=int(raster["height"]), width=int(raster["width"]),
+                      num_frames=int(hp.get("train_frames", 128)), width_mult=float(hp.get("width_mult", 1.0)),
+                      **(_parsed_values(hp.get("discriminator")) or {}))
+        with torch.device("meta"):
+            wanted = {k: tuple(v.shape) for k, v in Discriminator(**kwargs).state_dict().items()}
+    except (TypeError, KeyError, ValueError, AttributeError, RuntimeError) as exc:
+        raise InputError(path, f"hyper-parameters do not describe a vgtraj discriminator: {exc}") from None
+    stored = {k[len("D."):]: tuple(v.shape) for k, v in ckpt["state_dict"].items()
+              if isinstance(k, str) and k.startswith("D.") and isinstance(v, torch.Tensor)}
+    if stored != wanted:
+        odd = sorted(set(stored.items()) ^ set(wanted.items()))[:3]
+        raise InputError(path, f"D weights do not fit the discriminator its hyper-parameters describe (e.g. {odd})")
+    return (lambda: Discriminator(**kwargs)), kwargs["num_frames"]
+
+
+def real_windows(clips: list, frames: int, count: int, seed: int = 0) -> np.ndarray:
+    """``count`` random ``frames``-long windows, the first half from the first half of ``clips`` and the
+    second from the rest, so no clip lends windows to both the training and the held-out half."""
+    rng = np.random.default_rng(seed)
+    clips = [c for c in clips if len(c) >= frames]
+    if len(clips) < 2:
+        raise ValueError(f"need at least 2 real clips of >= {frames} frames, got {len(clips)}")
+    order = rng.permutation(len(clips))
+    halves = [order[: len(clips) // 2], order[len(clips) // 2:]]
+    out = []
+    for half, k in zip(halves, (count // 2, count - count // 2)):
+        for i in rng.choice(half, k):
+            start = int(rng.integers(0, len(clips[i]) - frames + 1))
+            out.append(clips[i][start:start + frames])
+    return np.stack(out)
