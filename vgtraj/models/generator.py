@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -334,3 +335,9 @@ class Generator(nn.Module):
 def videos_to_uint8(video: torch.Tensor) -> torch.Tensor:
     """Generator output in [-1,1] (any layout) -> uint8, rounded: the one mapping from G to pixels."""
     return ((video.detach().float() + 1.0) * 127.5).round().clamp(0, 255).to(torch.uint8)
+
+
+def uint8_to_videos(clips) -> torch.Tensor:
+    """uint8 clips [B,T,H,W,3] (numpy) -> float videos [B,3,T,H,W] in [-1,1]: the inverse of
+    :func:`videos_to_uint8`, as G's output and D's input are laid out."""
+    return torch.from_numpy(np.ascontiguousarray(clips)).permute(0, 4, 1, 2, 3).float() / 127.5 - 1.0

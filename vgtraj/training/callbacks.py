@@ -133,13 +133,14 @@ class SamplePanel(L.Callback):
     def write(self, trainer, pl_module) -> None:
         if not trainer.is_global_zero or pl_module.last_real is None:
             return
+        from vgtraj.models.generator import uint8_to_videos
         from vgtraj.training.generate import synthesize
 
         real = pl_module.last_real[: self.num]
         frames = self.frames or real.shape[2]
         seeds = [self.seed + i for i in range(real.shape[0])]
         fake = synthesize(pl_module.G_ema, seeds, frames, pl_module.device)  # uint8 [n,T,H,W,3]
-        fake = torch.from_numpy(fake).permute(0, 4, 1, 2, 3).float().div(127.5).sub(1)
+        fake = uint8_to_videos(fake)
         panel = panel_frames(real[:, :, :frames].cpu(), fake[:, :, : real.shape[2]])
         out = Path(trainer.default_root_dir) / "samples" / f"iter-{trainer.global_step:07d}.gif"
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -19,13 +19,15 @@ import time
 import numpy as np
 import torch
 
+from vgtraj.models.generator import uint8_to_videos
+
 PASS_RATIO = 0.5
 
 
 def fit_clips(G: torch.nn.Module, clips: np.ndarray, steps: int = 300, lr: float = 0.003,
               betas: tuple[float, float] = (0.9, 0.99), seed: int = 0, log_every: int = 0) -> dict:
     """Fit ``G`` (trained in place) to uint8 clips ``[N,T,H,W,3]``; losses are in the [-1, 1] pixel scale."""
-    target = torch.from_numpy(np.ascontiguousarray(clips)).permute(0, 4, 1, 2, 3).float() / 127.5 - 1.0
+    target = uint8_to_videos(clips)
     n, _, t = target.shape[:3]
     gen = torch.Generator().manual_seed(seed)
     z = G.make_noise(n, t, generator=gen)

@@ -370,7 +370,7 @@ def _bench_separability(args) -> int:
         raise VgtrajError("--num must be at least 4 and --steps at least 1")
     ckpt = load_checkpoint(args.ckpt)
     make_d, frames = discriminator_factory(ckpt, args.ckpt)
-    G, hparams, info = generator_from_checkpoint(args.ckpt, torch.device("cpu"))
+    G, hparams, info = generator_from_checkpoint(args.ckpt, torch.device("cpu"), ckpt)  # one read
     try:
         clips = [c.frames for c in itertools.islice(iter_clips(args.real), args.num)]  # bounded memory
         real = real_windows(clips, frames, args.num, args.seed)

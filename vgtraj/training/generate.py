@@ -51,23 +51,35 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     return ckpt
 
 
-def generator_from_checkpoint(path, device: torch.device) -> tuple[torch.nn.Module, dict, dict]:
-    """(G_ema in eval mode on ``device``, the model hyper-parameters, checkpoint info)."""
-    ckpt = load_checkpoint(path)
-    hparams = dict(ckpt["hyper_parameters"])
-    state = {k[len("G_ema."):]: v for k, v in ckpt["state_dict"].items() if isinstance(k, str) and k.startswith("G_ema.")}
-    # the hyper-parameters come from the file too: build on the meta device (no memory) and compare with
-    # the stored weights before allocating, so a small file cannot ask for a huge model
+def fitting_weights(path, ckpt: dict, prefix: str, build, what: str) -> dict:
+    """The checkpoint's weights under ``prefix`` (prefix removed), once they fit the module ``build()``
+    makes. The module's hyper-parameters come from the file too, so it is built on the meta device (no
+    memory) and compared with the stored shapes before anything is allocated: a small file cannot ask
+    for a huge model."""
+    state = {k[len(prefix):]: v for k, v in ckpt["state_dict"].items() if isinstance(k, str) and k.startswith(prefix)}
     try:
         with torch.device("meta"):
-            wanted = {k: tuple(v.shape) for k, v in build_generator(hparams).state_dict().items()}
-        info = {"iteration": int(ckpt.get("global_step", 0)), "epoch": int(ckpt.get("epoch", 0))}
+            wanted = {k: tuple(v.shape) for k, v in build().state_dict().items()}
     except (TypeError, KeyError, ValueError, AttributeError, RuntimeError) as exc:
-        raise InputError(path, f"hyper-parameters do not describe a vgtraj generator: {exc}") from None
+        raise InputError(path, f"hyper-parameters do not describe a vgtraj {what}: {exc}") from None
     stored = {k: tuple(v.shape) for k, v in state.items() if isinstance(v, torch.Tensor)}
     if stored != wanted:
         odd = sorted(set(stored.items()) ^ set(wanted.items()))[:3]
-        raise InputError(path, f"G_ema weights do not fit the generator its hyper-parameters describe (e.g. {odd})")
+        raise InputError(path, f"{prefix.rstrip('.')} weights do not fit the {what} its hyper-parameters describe "
+                               f"(e.g. {odd})")
+    return state
+
+
+def generator_from_checkpoint(path, device: torch.device, ckpt: dict | None = None) -> tuple[torch.nn.Module, dict, dict]:
+    """(G_ema in eval mode on ``device``, the model hyper-parameters, checkpoint info). ``ckpt``: the
+    file already read by :func:`load_checkpoint`, when the caller needs more of it."""
+    ckpt = load_checkpoint(path) if ckpt is None else ckpt
+    hparams = dict(ckpt["hyper_parameters"])
+    try:
+        info = {"iteration": int(ckpt.get("global_step", 0)), "epoch": int(ckpt.get("epoch", 0))}
+    except (TypeError, ValueError) as exc:
+        raise InputError(path, f"hyper-parameters do not describe a vgtraj generator: {exc}") from None
+    state = fitting_weights(path, ckpt, "G_ema.", lambda: build_generator(hparams), "generator")
     G = build_generator(hparams)
     G.load_state_dict(state)
     return G.eval().requires_grad_(False).to(device), hparams, info

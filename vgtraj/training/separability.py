@@ -16,9 +16,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-
-def _to_video(clips: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(clips)).permute(0, 4, 1, 2, 3).float() / 127.5 - 1.0
+from vgtraj.models.generator import uint8_to_videos
 
 
 def fresh_d_accuracy(make_d, real: np.ndarray, fake: np.ndarray, steps: int = 150, batch: int = 16,
@@ -33,7 +31,7 @@ def fresh_d_accuracy(make_d, real: np.ndarray, fake: np.ndarray, steps: int = 15
     if n < 4:
         raise ValueError(f"need at least 4 clips on each side, got {len(real)} real and {len(fake)} generated")
     half = n // 2
-    real_v, fake_v = _to_video(real[:n]), _to_video(fake[:n])
+    real_v, fake_v = uint8_to_videos(real[:n]), uint8_to_videos(fake[:n])
     D = make_d().train()
     opt = torch.optim.Adam(D.parameters(), lr=lr, betas=betas)
     rng = np.random.default_rng(seed)
@@ -60,11 +58,11 @@ def fresh_d_accuracy(make_d, real: np.ndarray, fake: np.ndarray, steps: int = 15
 
 
 def discriminator_factory(ckpt: dict, path) -> tuple:
-    """(a maker of fresh D's of the checkpoint's architecture, D's clip frames). The architecture comes
-    from the file's hyper-parameters, so it is built on the meta device first and must match the stored
-    D weights' shapes before any memory is allocated (a small file cannot ask for a huge model)."""
+    """(a maker of fresh D's of the checkpoint's architecture, D's clip frames); the architecture is
+    checked against the stored D weights first (:func:`~vgtraj.training.generate.fitting_weights`)."""
     from vgtraj.errors import InputError
     from vgtraj.models import Discriminator
+    from vgtraj.training.generate import fitting_weights
     from vgtraj.training.module import DEFAULT_RASTER, _parsed_values
 
     hp = ckpt["hyper_parameters"]
@@ -73,15 +71,9 @@ def discriminator_factory(ckpt: dict, path) -> tuple:
         kwargs = dict(height=int(raster["height"]), width=int(raster["width"]),
                       num_frames=int(hp.get("train_frames", 128)), width_mult=float(hp.get("width_mult", 1.0)),
                       **(_parsed_values(hp.get("discriminator")) or {}))
-        with torch.device("meta"):
-            wanted = {k: tuple(v.shape) for k, v in Discriminator(**kwargs).state_dict().items()}
-    except (TypeError, KeyError, ValueError, AttributeError, RuntimeError) as exc:
+    except (TypeError, KeyError, ValueError, AttributeError) as exc:
         raise InputError(path, f"hyper-parameters do not describe a vgtraj discriminator: {exc}") from None
-    stored = {k[len("D."):]: tuple(v.shape) for k, v in ckpt["state_dict"].items()
-              if isinstance(k, str) and k.startswith("D.") and isinstance(v, torch.Tensor)}
-    if stored != wanted:
-        odd = sorted(set(stored.items()) ^ set(wanted.items()))[:3]
-        raise InputError(path, f"D weights do not fit the discriminator its hyper-parameters describe (e.g. {odd})")
+    fitting_weights(path, ckpt, "D.", lambda: Discriminator(**kwargs), "discriminator")
     return (lambda: Discriminator(**kwargs)), kwargs["num_frames"]
 
 
