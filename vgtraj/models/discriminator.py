@@ -113,3 +113,45 @@ class Discriminator(nn.Module):
         if t != self.out_frames:
             x = F.interpolate(x, size=self.out_frames, mode="linear", align_corners=False)
         return self.out(self.dense(x.flatten(1))).squeeze(1)
+
+
+class FrameDiscriminator(nn.Module):
+    """``D(frames [N,3,H,W] in [-1,1])`` → logits [N]: single frames, no time (MoCoGAN's image
+    discriminator, not in LongVideoGAN). A clip gives a video D one sample; its frames give this one
+    many, each judged on its layout alone, so crisp boxes and lanes get a signal of their own. The same
+    residual blocks as the video D with a temporal kernel of 1 and time left alone, then two dense layers.
+    ``mbstd_group`` as in :class:`Discriminator` (groups are frames ``i, i + N/G, ...``)."""
+
+    def __init__(self, height: int = 96, width: int = 54, width_mult: float = 1.0,
+                 channels=(64, 128, 256, 512), rgb_channels: int = 32, dense_channels: int = 512,
+                 mbstd_group: int = 0):
+        super().__init__()
+        self.height, self.width, self.mbstd_group = height, width, mbstd_group
+        rows, cols = height, width
+        for _ in channels:
+            rows, cols = _halve(rows), _halve(cols)
+        if min(rows, cols) < 1:
+            raise VgtrajError(f"frame discriminator needs frames of at least {2 ** len(channels)} px, "
+                              f"got {height}x{width}")
+
+        def scale(c: int) -> int:
+            return max(1, round(c * width_mult))
+
+        ch = [scale(c) for c in channels]
+        self.from_rgb = EqConv3d(3, scale(rgb_channels), (1, 1, 1), activation="lrelu")
+        self.blocks = nn.ModuleList(DBlock(a, b, kt=1, down_time=False)
+                                    for a, b in zip([scale(rgb_channels)] + ch[:-1], ch))
+        self.dense = EqLinear((ch[-1] + (1 if mbstd_group > 1 else 0)) * rows * cols, scale(dense_channels),
+                              activation="lrelu")
+        self.out = EqLinear(scale(dense_channels), 1)
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        if frames.ndim != 4 or frames.shape[1] != 3 or tuple(frames.shape[2:]) != (self.height, self.width):
+            raise VgtrajError(f"frame discriminator expects [N,3,{self.height},{self.width}], "
+                              f"got {tuple(frames.shape)}")
+        x = self.from_rgb(frames[:, :, None])
+        for block in self.blocks:
+            x = block(x)
+        if self.mbstd_group > 1:
+            x = minibatch_std(x, self.mbstd_group)
+        return self.out(self.dense(x.flatten(1))).squeeze(1)
