@@ -5,7 +5,7 @@ import torch
 import torch.nn.functional as F
 
 from vgtraj.errors import VgtrajError
-from vgtraj.models import Discriminator, FrameDiscriminator, Generator, count_params, spatial_plan
+from vgtraj.models import Discriminator, Generator, count_params, spatial_plan
 from vgtraj.models.noise import TemporalNoise
 
 
@@ -242,24 +242,6 @@ def test_minibatch_std_lets_the_logit_see_its_group_and_flags_collapse(group):
         x = torch.randn(4, 8, 2, 3, 2)
         assert torch.all(minibatch_std(x.clone()[:1].expand(4, -1, -1, -1, -1), 4)[:, -1] < 1e-3)
         assert torch.all(minibatch_std(x, 4)[:, -1] > 0.3)
-
-
-@pytest.mark.parametrize("group", [0, 4])
-def test_frame_discriminator_one_logit_per_frame_and_gradients_reach_every_parameter(group):
-    torch.manual_seed(0)
-    D = FrameDiscriminator(32, 18, width_mult=1 / 16, mbstd_group=group)
-    frames = torch.randn(8, 3, 32, 18, requires_grad=True)
-    logits = D(frames)
-    assert logits.shape == (8,) and torch.isfinite(logits).all()
-    (grad,) = torch.autograd.grad(logits[0], frames, retain_graph=True)
-    assert grad[0].abs().sum() > 0 and bool(grad[1:].abs().sum() > 0) == (group > 1)
-    grad_in, = torch.autograd.grad(logits.sum(), frames, create_graph=True)  # R1-style double backward
-    (grad_in.square().sum() + D(frames).sum()).backward()
-    assert not [n for n, p in D.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
-    with pytest.raises(VgtrajError, match="expects"):
-        D(torch.randn(2, 3, 18, 32))
-    with pytest.raises(VgtrajError, match="at least 16 px"):
-        FrameDiscriminator(12, 18)
 
 
 @pytest.mark.slow

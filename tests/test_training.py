@@ -164,49 +164,20 @@ def test_lr_decay_falls_linearly_to_zero_at_max_steps(run, tmp_path):
     assert abs(g["lr"] - h["lr_g"] * 0.25) < 1e-12 and abs(d["lr"] - h["lr_d"] * c * 0.25) < 1e-12  # last step: 3
 
 
-def test_frame_discriminator_trains_beside_the_video_D(run, tmp_path):
-    """With model.frame_d_weight, D_frame is built, stepped by D's optimiser (R1 included) and logged; off,
-    the checkpoint holds no D_frame (the default run above)."""
+def test_dynamics_are_logged_and_measuring_them_changes_nothing(run, tmp_path):
+    """G's step and drift are logged at every logging step (every step in the tiny run); a run that logs
+    them at none of its steps ends with the same weights and statistics, so the measurement is free of
+    side effects (G's BatchNorm buffers are put back)."""
     import csv
 
-    root = tmp_path / "frame_d"
-    run_train(tiny_train_args(run.parent / "shards", root, max_steps=4, extra=[
-        "--model.frame_d_weight", "0.5", "--model.frame_d_frames", "3",
-        "--model.frame_discriminator", '{"channels": [64, 64, 128, 128], "rgb_channels": 128, "mbstd_group": 2}']))
-    mid = load_checkpoint(root / "checkpoints" / "iter-0000002.ckpt")
-    last = load_checkpoint(root / "checkpoints" / "last.ckpt")
-    a, b = weights(mid, "D_frame."), weights(last, "D_frame.")
-    assert a and any(not torch.equal(a[k], b[k]) for k in a)
-    assert not weights(load_checkpoint(run / "checkpoints" / "last.ckpt"), "D_frame.")
-    rows = list(csv.DictReader(open(root / "metrics.csv")))
-    assert any(r.get("loss/D_frame") for r in rows) and any(r.get("loss/R1") for r in rows)
-
-
-def test_fake_replay_swaps_a_share_of_D_fakes_for_earlier_clips_first_in_first_out():
-    from vgtraj.training.module import VideoGAN
-
-    model = VideoGAN(raster={"height": 24, "width": 16}, train_frames=8, gen_frames=8, width_mult=1 / 32,
-                     fake_replay=0.5, fake_replay_size=6)
-    gen = torch.Generator().manual_seed(0)
-    batches = [torch.full((4, 3, 8, 24, 16), float(i) / 8) for i in range(3)]  # batch i: all pixels i/8
-    assert torch.equal(model._with_replay(batches[0], gen), batches[0])  # nothing stored yet
-    out = model._with_replay(batches[1], gen)
-    assert torch.equal(out[2:], batches[1][2:]) and torch.equal(out[:2], batches[0][:2])  # 2 of 4 from the store
-    model._with_replay(batches[2], gen)
-    assert len(model.replay) == 6 and model.replay.dtype == torch.float16
-    assert sorted({float(v) for v in model.replay[:, 0, 0, 0, 0]}) == [1 / 8, 2 / 8]  # batch 0 left first
-
-
-def test_resume_with_fake_replay_repeats_the_run_exactly(run, tmp_path):
-    """The store travels in the checkpoint, so D sees the same earlier clips after a resume."""
-    shards, extra = run.parent / "shards", ["--model.fake_replay", "0.5", "--model.fake_replay_size", "3"]
-    run_train(tiny_train_args(shards, tmp_path / "whole", max_steps=4, extra=extra))
-    mid = load_checkpoint(tmp_path / "whole" / "checkpoints" / "iter-0000002.ckpt")
-    assert mid["vgtraj"]["fake_replay"].shape == (3, 3, 8, 24, 16)
-    run_train(tiny_train_args(shards, tmp_path / "resumed", max_steps=4, extra=[
-        *extra, "--ckpt_path", str(tmp_path / "whole" / "checkpoints" / "iter-0000002.ckpt")]))
-    a = load_checkpoint(tmp_path / "whole" / "checkpoints" / "last.ckpt")
-    b = load_checkpoint(tmp_path / "resumed" / "checkpoints" / "last.ckpt")
-    for k, v in a["state_dict"].items():
-        assert torch.equal(v, b["state_dict"][k]), k
-    assert torch.equal(a["vgtraj"]["fake_replay"], b["vgtraj"]["fake_replay"])
+    rows = [r for r in csv.DictReader(open(run / "metrics.csv")) if r.get("dynamics/g_step_l1")]
+    assert len(rows) == 4 and all(float(r["dynamics/g_step_l1"]) > 0 for r in rows)
+    assert [bool(r.get("dynamics/g_drift_l1")) for r in rows] == [False, True, True, True]
+    assert all(float(r["dynamics/real_spread_l1"]) > 0 for r in rows)
+    root = tmp_path / "quiet"
+    run_train(tiny_train_args(run.parent / "shards", root, max_steps=4,
+                              extra=["--trainer.log_every_n_steps", "1000"]))
+    assert not any(r.get("dynamics/g_step_l1") for r in csv.DictReader(open(root / "metrics.csv")))
+    a = load_checkpoint(run / "checkpoints" / "last.ckpt")["state_dict"]
+    b = load_checkpoint(root / "checkpoints" / "last.ckpt")["state_dict"]
+    assert all(torch.equal(v, b[k]) for k, v in a.items())

@@ -46,13 +46,9 @@ def _parsed_values(options: dict | None) -> dict | None:
     return {k: yaml.safe_load(v) if isinstance(v, str) else v for k, v in options.items()}
 
 
-def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor, pool: int = 1) -> torch.Tensor:
+def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
     """MSGAN's term (Mao et al. 2019): the inverse of how much G's clips differ per unit of noise
-    difference, over pairs made of the batch's two halves. Clips that ignore their noise make it large.
-    ``pool`` > 1 compares ``pool``×``pool`` block means of the frames, so the difference that counts is
-    one of layout, not of pixel-level speckle."""
-    if pool > 1:
-        video = F.avg_pool3d(video, (1, pool, pool), ceil_mode=True)
+    difference, over pairs made of the batch's two halves. Clips that ignore their noise make it large."""
     half = video.shape[0] // 2
     spread = (video[:half] - video[half:2 * half]).abs().mean() / (z[:half] - z[half:2 * half]).abs().mean()
     return 1.0 / (spread + 1e-5)
@@ -85,15 +81,6 @@ class VideoGAN(L.LightningModule):
             ends on settled weights instead of wherever the last steps threw them).
         mode_seeking: weight of ``mode_seeking_penalty`` in G's loss (0 = off). The ``batchnorm``
             synthesis collapses onto one sample without it (docs/learning.md).
-        mode_seeking_pool: block size over which the mode-seeking term compares clips (1 = pixels).
-        frame_d_weight: weight in G's loss of a second D that judges single frames
-            (``vgtraj.models.FrameDiscriminator``, trained beside the video D with the same optimiser
-            settings and R1); 0 = none. ``frame_discriminator`` holds its keyword arguments.
-        frame_d_frames: frames per clip that D_frame judges (random ones, per clip and iteration).
-        fake_replay, fake_replay_size: share of D's fake batch taken from G's clips of earlier iterations
-            (a first-in first-out store of the last ``fake_replay_size`` clips; Shrivastava et al. 2017's
-            history of fakes), so a G that hops back to a mode D has stopped penalising is still caught; 0 =
-            off. The store is this rank's and is saved in the checkpoint, so a resume repeats the run.
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -103,14 +90,11 @@ class VideoGAN(L.LightningModule):
                  lr_d: float = 0.002, beta1: float = 0.0, beta2: float = 0.99, r1_gamma: float = 1.0,
                  r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
                  blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
-                 mode_seeking: float = 0.0, frame_d_weight: float = 0.0, frame_discriminator: dict | None = None,
-                 frame_d_frames: int = 4, mode_seeking_pool: int = 1, fake_replay: float = 0.0,
-                 fake_replay_size: int = 512):
+                 mode_seeking: float = 0.0):
         super().__init__()
-        from vgtraj.models import AugmentConfig, Discriminator, FrameDiscriminator
+        from vgtraj.models import AugmentConfig, Discriminator
 
-        generator, discriminator, augment, frame_discriminator = (
-            _parsed_values(d) for d in (generator, discriminator, augment, frame_discriminator))
+        generator, discriminator, augment = (_parsed_values(d) for d in (generator, discriminator, augment))
         if gen_frames < train_frames:
             raise VgtrajError(f"model.gen_frames ({gen_frames}) must be >= train_frames ({train_frames})")
         self.save_hyperparameters()
@@ -120,24 +104,20 @@ class VideoGAN(L.LightningModule):
         self.G = build_generator(self.hparams)
         self.D = Discriminator(height=height, width=width, num_frames=train_frames, width_mult=width_mult,
                                **(discriminator or {}))
-        self.D_frame = (FrameDiscriminator(height=height, width=width, width_mult=width_mult,
-                                           **(frame_discriminator or {})) if frame_d_weight > 0 else None)
-        if frame_d_weight > 0 and not 1 <= frame_d_frames <= train_frames:
-            raise VgtrajError(f"model.frame_d_frames ({frame_d_frames}) must be in 1..train_frames ({train_frames})")
         self.G_ema = copy.deepcopy(self.G).eval().requires_grad_(False)
         self.augment_cfg = AugmentConfig(**(augment or {}))
         self.register_buffer("nimg", torch.zeros((), dtype=torch.int64))  # clips seen, all ranks
         self.skipped_clips = 0  # short/unreadable clips skipped by this rank's data stream
         self.last_real: torch.Tensor | None = None  # for the sample panel
-        self.replay: torch.Tensor | None = None  # G's earlier clips, oldest first (fake_replay)
+        self._drift_z: torch.Tensor | None = None  # fixed noise whose clips _dynamics follows
+        self._drift_prev: torch.Tensor | None = None
 
     # ---------------------------------------------------------------- helpers
     def configure_optimizers(self):
         h = self.hparams
         c = h.r1_interval / (h.r1_interval + 1) if h.r1_gamma > 0 and h.r1_interval > 0 else 1.0
         opt_g = torch.optim.Adam(self.G.parameters(), lr=h.lr_g, betas=(h.beta1, h.beta2))
-        d_params = list(self.D.parameters()) + (list(self.D_frame.parameters()) if self.D_frame is not None else [])
-        opt_d = torch.optim.Adam(d_params, lr=h.lr_d * c, betas=(h.beta1**c, h.beta2**c))
+        opt_d = torch.optim.Adam(self.D.parameters(), lr=h.lr_d * c, betas=(h.beta1**c, h.beta2**c))
         return [opt_g, opt_d]
 
     def setup(self, stage: str) -> None:
@@ -159,48 +139,51 @@ class VideoGAN(L.LightningModule):
 
         return augment_video(blur_video(video, self.blur_now()), self.augment_cfg, generator=gen)
 
-    def _fake(self, batch: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
-        """(G's clips [B,3,train_frames,H,W], their noise): ``gen_frames`` synthesised, a random window
-        per clip kept."""
+    def _fake(self, batch: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(G's clips [B,3,train_frames,H,W], their noise, the whole ``gen_frames`` clips they are random
+        windows of)."""
         h = self.hparams
         z = self.G.make_noise(batch, h.gen_frames, generator=gen, device=self.device)
         video = self.G(z)
         if h.gen_frames == h.train_frames:
-            return video, z
+            return video, z, video
         starts = torch.randint(0, h.gen_frames - h.train_frames + 1, (batch,), generator=gen, device=gen.device)
-        return torch.stack([v[:, s:s + h.train_frames] for v, s in zip(video, starts.tolist())]), z
+        return torch.stack([v[:, s:s + h.train_frames] for v, s in zip(video, starts.tolist())]), z, video
 
-    def _frame_picker(self, batch: int, frames: int, gen: torch.Generator):
-        """A function taking clips [B,3,T,H,W] to ``frame_d_frames`` random frames of each, [B*k,3,H,W],
-        clip-major (so a minibatch-std group of D_frame holds frames of different clips). The same
-        frame indices serve every call of one iteration."""
-        idx = torch.randint(0, frames, (batch, self.hparams.frame_d_frames), generator=gen, device=gen.device)
-        rows = torch.arange(batch, device=idx.device)[:, None]
-        return lambda video: video.transpose(1, 2)[rows, idx.to(video.device)].flatten(0, 1)
+    def _clips_without_side_effects(self, z: torch.Tensor) -> torch.Tensor:
+        """G(z) in G's current mode, with G's buffers (BatchNorm statistics, magnitude EMAs) put back, so
+        measuring changes nothing in the run."""
+        saved = [b.detach().clone() for b in self.G.buffers()]
+        with torch.no_grad():
+            video = self.G(z).float()
+            for buffer, value in zip(self.G.buffers(), saved):
+                buffer.copy_(value)
+        return video
 
-    def _with_replay(self, fake: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
-        """``fake`` with its first ``fake_replay`` share swapped for random clips of the store, which then
-        takes in ``fake`` (as float16 on the CPU: a 32x18x16 clip costs 55 kB)."""
-        h = self.hparams
-        count = min(round(fake.shape[0] * h.fake_replay), 0 if self.replay is None else len(self.replay))
-        out = fake
-        if count > 0:
-            pick = torch.randint(0, len(self.replay), (count,), generator=gen, device=gen.device).cpu()
-            out = torch.cat([self.replay[pick].to(fake), fake[count:]])
-        new = fake.detach().to("cpu", torch.float16)
-        self.replay = new if self.replay is None else torch.cat([self.replay, new])[-h.fake_replay_size:]
+    def _dynamics(self, z: torch.Tensor, before: torch.Tensor, real: torch.Tensor) -> dict:
+        """How G moves (pixels in [-1,1], mean absolute differences), logged at logging steps:
+        ``g_step_l1``, this iteration's G step; ``g_drift_l1``, the move of a fixed batch of clips since the
+        previous logging step, ``log_every_n_steps`` steps back (a directed G drifts about that many
+        steps' worth, a random walk only its square root); ``real_spread_l1``, how much two real clips of
+        the batch differ, the scale to read both by (docs/learning.md)."""
+        out = {"dynamics/g_step_l1": (self._clips_without_side_effects(z) - before.detach().float()).abs().mean()}
+        if self._drift_z is None:  # the same clips in every run of this seed, resumed or not
+            fixed = torch.Generator(device=self.device).manual_seed(step_seed(self.hparams.seed, self.global_rank, -1))
+            self._drift_z = self.G.make_noise(z.shape[0], self.hparams.gen_frames, generator=fixed, device=self.device)
+        now = self._clips_without_side_effects(self._drift_z)
+        if self._drift_prev is not None:
+            out["dynamics/g_drift_l1"] = (now - self._drift_prev).abs().mean()
+        self._drift_prev = now
+        half = real.shape[0] // 2
+        if half:
+            out["dynamics/real_spread_l1"] = (real[:half] - real[half:2 * half]).abs().mean()
         return out
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["vgtraj"] = {"skipped_clips": self.skipped_clips}
-        if self.replay is not None:
-            checkpoint["vgtraj"]["fake_replay"] = self.replay
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
-        state = checkpoint.get("vgtraj", {})
-        self.skipped_clips = int(state.get("skipped_clips", 0))
-        replay = state.get("fake_replay")
-        self.replay = replay if isinstance(replay, torch.Tensor) and replay.dtype == torch.float16 else None
+        self.skipped_clips = int(checkpoint.get("vgtraj", {}).get("skipped_clips", 0))
 
     def _decay_lr(self, opt_g, opt_d, iteration: int) -> None:
         factor = max(0.0, 1.0 - iteration / self.trainer.max_steps)  # max_steps > 0: checked in setup
@@ -225,32 +208,26 @@ class VideoGAN(L.LightningModule):
 
         # One G forward per iteration serves both steps (G's forward is ~15 % of an iteration on CPU):
         # D steps on the detached clips, then G steps through the same graph against the updated D.
-        fake, z = self._fake(b, gen)
+        fake, z, whole = self._fake(b, gen)
         with self.toggled_optimizer(opt_d):
-            fake_d = fake.detach() if h.fake_replay <= 0 else self._with_replay(fake.detach(), gen)
-            fake_d, real_d = self._augment(fake_d, gen), self._augment(real, gen)
-            logits_fake, logits_real = self.D(fake_d).float(), self.D(real_d).float()
+            logits_fake = self.D(self._augment(fake.detach(), gen)).float()
+            logits_real = self.D(self._augment(real, gen)).float()
             loss_d = F.softplus(logits_fake).mean() + F.softplus(-logits_real).mean()
-            if self.D_frame is not None:
-                pick = self._frame_picker(b, fake.shape[2], gen)
-                frame_fake, frame_real = self.D_frame(pick(fake_d)).float(), self.D_frame(pick(real_d)).float()
-                loss_d_frame = F.softplus(frame_fake).mean() + F.softplus(-frame_real).mean()
-                loss_d = loss_d + loss_d_frame
             opt_d.zero_grad(set_to_none=True)
             self.manual_backward(loss_d)
             self._step_d(opt_d)
             r1 = self._r1_step(real, gen, opt_d) if h.r1_gamma > 0 and iteration % h.r1_interval == 0 else None
 
         with self.toggled_optimizer(opt_g):
-            fake_g = self._augment(fake, gen)
-            loss_g = F.softplus(-self.D(fake_g).float()).mean()
-            if self.D_frame is not None:
-                loss_g = loss_g + h.frame_d_weight * F.softplus(-self.D_frame(pick(fake_g)).float()).mean()
+            logits_gen = self.D(self._augment(fake, gen)).float()
+            loss_g = F.softplus(-logits_gen).mean()
             if h.mode_seeking > 0 and b >= 2:
-                loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z, h.mode_seeking_pool)
+                loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z)
             opt_g.zero_grad(set_to_none=True)
             self.manual_backward(loss_g)
             opt_g.step()
+        logging_step = (iteration + 1) % max(1, self.trainer.log_every_n_steps) == 0
+        dynamics = self._dynamics(z, whole, real) if logging_step else {}
         clips = b * self.trainer.world_size
         self.nimg += clips
         update_ema(self.G_ema, self.G, ema_beta(clips, int(self.nimg), h.ema_half_life_kimg, h.ema_rampup_kimg))
@@ -261,9 +238,7 @@ class VideoGAN(L.LightningModule):
                    "scores/real": logits_real.detach().mean(), "scores/fake": logits_fake.detach().mean(),
                    "progress/kimg": self.nimg.float() / 1000.0, "progress/iteration": float(iteration + 1),
                    "progress/blur_sigma": self.blur_now()}
-        if self.D_frame is not None:
-            metrics.update({"loss/D_frame": loss_d_frame.detach(), "scores/frame_real": frame_real.detach().mean(),
-                            "scores/frame_fake": frame_fake.detach().mean()})
+        metrics.update(dynamics)
         if r1 is not None:
             metrics["loss/R1"] = r1
         self.log_dict(metrics, prog_bar=False, on_step=True, on_epoch=False)
@@ -271,21 +246,13 @@ class VideoGAN(L.LightningModule):
                  reduce_fx="sum", sync_dist=True)
 
     def _r1_step(self, real: torch.Tensor, gen: torch.Generator, opt_d) -> torch.Tensor:
-        """Lazy R1 through the augmentation, weighted by the interval; every D parameter takes part.
-        With D_frame, its own R1 on a few frames of each real clip is added (the penalty logged is D's)."""
+        """Lazy R1 through the augmentation, weighted by the interval; every D parameter takes part."""
         h = self.hparams
         real = real.detach().requires_grad_(True)
         logits = self.D(self._augment(real, gen)).float()
         (grad,) = torch.autograd.grad(logits.sum(), real, create_graph=True)
         penalty = grad.float().square().sum(dim=tuple(range(1, grad.ndim))).mean()
         loss = penalty * (h.r1_gamma / 2) * h.r1_interval + 0.0 * logits.sum()  # 0*: DDP sees all of D
-        if self.D_frame is not None:
-            frames = self._frame_picker(real.shape[0], real.shape[2], gen)(self._augment(real.detach(), gen))
-            frames = frames.detach().requires_grad_(True)
-            logits_frame = self.D_frame(frames).float()
-            (grad_frame,) = torch.autograd.grad(logits_frame.sum(), frames, create_graph=True)
-            penalty_frame = grad_frame.float().square().sum(dim=(1, 2, 3)).mean()
-            loss = loss + penalty_frame * (h.r1_gamma / 2) * h.r1_interval + 0.0 * logits_frame.sum()
         opt_d.zero_grad(set_to_none=True)
         self.manual_backward(loss)
         self._step_d(opt_d)
