@@ -38,6 +38,17 @@ def build_generator(hparams) -> torch.nn.Module:
                      noise_channels=hparams["noise_channels"], **kwargs)
 
 
+def build_discriminator(hparams) -> torch.nn.Module:
+    """The discriminator a checkpoint's hyper-parameters describe (shared by training and
+    ``bench separability``)."""
+    from vgtraj.models import Discriminator
+
+    raster = {**DEFAULT_RASTER, **(hparams.get("raster") or {})}
+    return Discriminator(height=int(raster["height"]), width=int(raster["width"]),
+                         num_frames=int(hparams.get("train_frames", 128)), width_mult=float(hparams.get("width_mult", 1.0)),
+                         **(_parsed_values(hparams.get("discriminator")) or {}))
+
+
 def _parsed_values(options: dict | None) -> dict | None:
     """Command-line values of the dict-typed options arrive as strings (``--model.augment.translation
     0.125`` gives '0.125'); read each as YAML, so numbers, booleans and lists get their types."""
@@ -46,12 +57,16 @@ def _parsed_values(options: dict | None) -> dict | None:
     return {k: yaml.safe_load(v) if isinstance(v, str) else v for k, v in options.items()}
 
 
+def halves_l1(x: torch.Tensor) -> torch.Tensor:
+    """Mean |x_i - x_(i + B/2)| over the pairs the batch's two halves make: how much its items differ."""
+    half = x.shape[0] // 2
+    return (x[:half] - x[half:2 * half]).abs().mean()
+
+
 def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
     """MSGAN's term (Mao et al. 2019): the inverse of how much G's clips differ per unit of noise
     difference, over pairs made of the batch's two halves. Clips that ignore their noise make it large."""
-    half = video.shape[0] // 2
-    spread = (video[:half] - video[half:2 * half]).abs().mean() / (z[:half] - z[half:2 * half]).abs().mean()
-    return 1.0 / (spread + 1e-5)
+    return 1.0 / (halves_l1(video) / halves_l1(z) + 1e-5)
 
 
 def step_seed(seed: int, rank: int, iteration: int) -> int:
@@ -92,7 +107,7 @@ class VideoGAN(L.LightningModule):
                  blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
                  mode_seeking: float = 0.0):
         super().__init__()
-        from vgtraj.models import AugmentConfig, Discriminator
+        from vgtraj.models import AugmentConfig
 
         generator, discriminator, augment = (_parsed_values(d) for d in (generator, discriminator, augment))
         if gen_frames < train_frames:
@@ -100,10 +115,8 @@ class VideoGAN(L.LightningModule):
         self.save_hyperparameters()
         self.automatic_optimization = False
         self.raster = {**DEFAULT_RASTER, **(raster or {})}
-        height, width = int(self.raster["height"]), int(self.raster["width"])
         self.G = build_generator(self.hparams)
-        self.D = Discriminator(height=height, width=width, num_frames=train_frames, width_mult=width_mult,
-                               **(discriminator or {}))
+        self.D = build_discriminator(self.hparams)
         self.G_ema = copy.deepcopy(self.G).eval().requires_grad_(False)
         self.augment_cfg = AugmentConfig(**(augment or {}))
         self.register_buffer("nimg", torch.zeros((), dtype=torch.int64))  # clips seen, all ranks
@@ -174,9 +187,8 @@ class VideoGAN(L.LightningModule):
         if self._drift_prev is not None:
             out["dynamics/g_drift_l1"] = (now - self._drift_prev).abs().mean()
         self._drift_prev = now
-        half = real.shape[0] // 2
-        if half:
-            out["dynamics/real_spread_l1"] = (real[:half] - real[half:2 * half]).abs().mean()
+        if real.shape[0] >= 2:
+            out["dynamics/real_spread_l1"] = halves_l1(real)
         return out
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:

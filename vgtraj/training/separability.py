@@ -60,21 +60,12 @@ def fresh_d_accuracy(make_d, real: np.ndarray, fake: np.ndarray, steps: int = 15
 def discriminator_factory(ckpt: dict, path) -> tuple:
     """(a maker of fresh D's of the checkpoint's architecture, D's clip frames); the architecture is
     checked against the stored D weights first (:func:`~vgtraj.training.generate.fitting_weights`)."""
-    from vgtraj.errors import InputError
-    from vgtraj.models import Discriminator
     from vgtraj.training.generate import fitting_weights
-    from vgtraj.training.module import DEFAULT_RASTER, _parsed_values
+    from vgtraj.training.module import build_discriminator
 
     hp = ckpt["hyper_parameters"]
-    try:
-        raster = {**DEFAULT_RASTER, **(hp.get("raster") or {})}
-        kwargs = dict(height=int(raster["height"]), width=int(raster["width"]),
-                      num_frames=int(hp.get("train_frames", 128)), width_mult=float(hp.get("width_mult", 1.0)),
-                      **(_parsed_values(hp.get("discriminator")) or {}))
-    except (TypeError, KeyError, ValueError, AttributeError) as exc:
-        raise InputError(path, f"hyper-parameters do not describe a vgtraj discriminator: {exc}") from None
-    fitting_weights(path, ckpt, "D.", lambda: Discriminator(**kwargs), "discriminator")
-    return (lambda: Discriminator(**kwargs)), kwargs["num_frames"]
+    fitting_weights(path, ckpt, "D.", lambda: build_discriminator(hp), "discriminator")
+    return (lambda: build_discriminator(hp)), int(hp.get("train_frames", 128))
 
 
 def real_windows(clips: list, frames: int, count: int, seed: int = 0) -> np.ndarray:
