@@ -4,6 +4,7 @@ import pytest
 import torch
 from test_training_fixtures import tiny_train_args, trained_run
 
+from vgtraj.errors import VgtrajError
 from vgtraj.shards import iter_clips
 from vgtraj.training.cli import run_train
 from vgtraj.training.generate import load_checkpoint
@@ -181,3 +182,22 @@ def test_dynamics_are_logged_and_measuring_them_changes_nothing(run, tmp_path):
     a = load_checkpoint(run / "checkpoints" / "last.ckpt")["state_dict"]
     b = load_checkpoint(root / "checkpoints" / "last.ckpt")["state_dict"]
     assert all(torch.equal(v, b[k]) for k, v in a.items())
+
+
+def test_d_steps_gives_D_that_many_steps_per_iteration(run, tmp_path):
+    """With model.d_steps 3, D's optimiser takes 3 steps per iteration (plus the lazy R1 steps), G's
+    one; the extra D steps change where D, and so G, ends up."""
+    root = tmp_path / "critic"
+    run_train(tiny_train_args(run.parent / "shards", root, max_steps=4, extra=["--model.d_steps", "3"]))
+
+    def steps(ckpt):
+        return [int(next(iter(s["state"].values()))["step"]) for s in ckpt["optimizer_states"]]
+
+    base, critic = load_checkpoint(run / "checkpoints" / "last.ckpt"), load_checkpoint(root / "checkpoints" / "last.ckpt")
+    r1_steps = 2  # iterations 0 and 2 at r1_interval 2
+    assert steps(base) == [4, 4 + r1_steps]
+    assert steps(critic) == [4, 4 * 3 + r1_steps]
+    g_base, g_critic = weights(base, "G."), weights(critic, "G.")
+    assert any(not torch.equal(g_base[k], g_critic[k]) for k in g_base)
+    with pytest.raises(VgtrajError, match="d_steps must be at least 1"):
+        run_train(tiny_train_args(run.parent / "shards", tmp_path / "bad", max_steps=1, extra=["--model.d_steps", "0"]))

@@ -96,6 +96,8 @@ class VideoGAN(L.LightningModule):
             ends on settled weights instead of wherever the last steps threw them).
         mode_seeking: weight of ``mode_seeking_penalty`` in G's loss (0 = off). The ``batchnorm``
             synthesis collapses onto one sample without it (docs/learning.md).
+        d_steps: D steps per iteration (WGAN's n_critic); the extra ones, before the usual one, each
+            on a fresh batch of G's clips (no gradient to G) and the iteration's real batch.
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -105,11 +107,13 @@ class VideoGAN(L.LightningModule):
                  lr_d: float = 0.002, beta1: float = 0.0, beta2: float = 0.99, r1_gamma: float = 1.0,
                  r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
                  blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
-                 mode_seeking: float = 0.0):
+                 mode_seeking: float = 0.0, d_steps: int = 1):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
         generator, discriminator, augment = (_parsed_values(d) for d in (generator, discriminator, augment))
+        if d_steps < 1:
+            raise VgtrajError(f"model.d_steps must be at least 1, got {d_steps}")
         if gen_frames < train_frames:
             raise VgtrajError(f"model.gen_frames ({gen_frames}) must be >= train_frames ({train_frames})")
         self.save_hyperparameters()
@@ -220,14 +224,14 @@ class VideoGAN(L.LightningModule):
 
         # One G forward per iteration serves both steps (G's forward is ~15 % of an iteration on CPU):
         # D steps on the detached clips, then G steps through the same graph against the updated D.
+        with self.toggled_optimizer(opt_d):
+            for _ in range(h.d_steps - 1):
+                with torch.no_grad():
+                    extra = self._fake(b, gen)[0]
+                self._d_step(extra, real, gen, opt_d)
         fake, z, whole = self._fake(b, gen)
         with self.toggled_optimizer(opt_d):
-            logits_fake = self.D(self._augment(fake.detach(), gen)).float()
-            logits_real = self.D(self._augment(real, gen)).float()
-            loss_d = F.softplus(logits_fake).mean() + F.softplus(-logits_real).mean()
-            opt_d.zero_grad(set_to_none=True)
-            self.manual_backward(loss_d)
-            self._step_d(opt_d)
+            loss_d, logits_real, logits_fake = self._d_step(fake.detach(), real, gen, opt_d)
             r1 = self._r1_step(real, gen, opt_d) if h.r1_gamma > 0 and iteration % h.r1_interval == 0 else None
 
         with self.toggled_optimizer(opt_g):
@@ -246,8 +250,8 @@ class VideoGAN(L.LightningModule):
 
         self.skipped_clips += int(batch["skipped"].sum()) if "skipped" in batch else 0
         self.last_real = real.detach()
-        metrics = {"loss/G": loss_g.detach(), "loss/D": loss_d.detach(),
-                   "scores/real": logits_real.detach().mean(), "scores/fake": logits_fake.detach().mean(),
+        metrics = {"loss/G": loss_g.detach(), "loss/D": loss_d,
+                   "scores/real": logits_real.mean(), "scores/fake": logits_fake.mean(),
                    "progress/kimg": self.nimg.float() / 1000.0, "progress/iteration": float(iteration + 1),
                    "progress/blur_sigma": self.blur_now()}
         metrics.update(dynamics)
@@ -256,6 +260,16 @@ class VideoGAN(L.LightningModule):
         self.log_dict(metrics, prog_bar=False, on_step=True, on_epoch=False)
         self.log("data/skipped_clips", float(self.skipped_clips), on_step=True, on_epoch=False,
                  reduce_fx="sum", sync_dist=True)
+
+    def _d_step(self, fake: torch.Tensor, real: torch.Tensor, gen: torch.Generator, opt_d):
+        """One logistic D step on (fake, real); returns the loss and both logits, detached."""
+        logits_fake = self.D(self._augment(fake, gen)).float()
+        logits_real = self.D(self._augment(real, gen)).float()
+        loss_d = F.softplus(logits_fake).mean() + F.softplus(-logits_real).mean()
+        opt_d.zero_grad(set_to_none=True)
+        self.manual_backward(loss_d)
+        self._step_d(opt_d)
+        return loss_d.detach(), logits_real.detach(), logits_fake.detach()
 
     def _r1_step(self, real: torch.Tensor, gen: torch.Generator, opt_d) -> torch.Tensor:
         """Lazy R1 through the augmentation, weighted by the interval; every D parameter takes part."""
