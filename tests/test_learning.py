@@ -123,3 +123,19 @@ def test_mode_seeking_penalty_grows_as_clips_stop_depending_on_their_noise():
     mode_seeking_penalty(video, z).backward()  # G gets a gradient that pushes the two halves apart
     step = -video.grad
     assert ((video[:4] - video[4:]) * (step[:4] - step[4:])).sum() > 0
+
+
+def test_pooled_mode_seeking_counts_regions_not_speckle():
+    """With pool 4, clips that differ only by pixel speckle (equal 4x4 block means) count as one sample,
+    clips whose regions differ as different ones; per pixel (pool 1) both count as different."""
+    from vgtraj.training.module import mode_seeking_penalty
+
+    z = torch.randn(8, 4, 20, generator=torch.Generator().manual_seed(0))
+    base = torch.zeros(8, 3, 2, 8, 8)
+    checker = (torch.arange(8)[:, None] + torch.arange(8)[None]) % 2 * 2.0 - 1.0  # block means 0
+    speckled = base.clone()
+    speckled[4:] += 0.5 * checker
+    regions = base.clone()
+    regions[4:, :, :, :4, :4] += 0.5
+    assert mode_seeking_penalty(speckled, z, pool=4) > 1000 * mode_seeking_penalty(regions, z, pool=4)
+    assert mode_seeking_penalty(speckled, z) < mode_seeking_penalty(regions, z)  # pixels: speckle counts more

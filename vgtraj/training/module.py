@@ -63,9 +63,15 @@ def halves_l1(x: torch.Tensor) -> torch.Tensor:
     return (x[:half] - x[half:2 * half]).abs().mean()
 
 
-def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor, pool: int = 1) -> torch.Tensor:
     """MSGAN's term (Mao et al. 2019): the inverse of how much G's clips differ per unit of noise
-    difference, over pairs made of the batch's two halves. Clips that ignore their noise make it large."""
+    difference, over pairs made of the batch's two halves. Clips that ignore their noise make it large.
+
+    ``pool`` > 1 compares ``pool``×``pool`` block means of the frames: per pixel, the L1 term pushes every
+    pixel of a pair apart equally hard however little they differ, which speckle satisfies as well as a
+    different layout does; a block mean moves only when a region does."""
+    if pool > 1:
+        video = F.avg_pool3d(video, (1, pool, pool), ceil_mode=True)
     return 1.0 / (halves_l1(video) / halves_l1(z) + 1e-5)
 
 
@@ -96,6 +102,7 @@ class VideoGAN(L.LightningModule):
             ends on settled weights instead of wherever the last steps threw them).
         mode_seeking: weight of ``mode_seeking_penalty`` in G's loss (0 = off). The ``batchnorm``
             synthesis collapses onto one sample without it (docs/learning.md).
+        mode_seeking_pool: block size (pixels) over which the mode-seeking term compares clips (1 = pixels).
         d_steps: D steps per iteration (WGAN's n_critic); the extra ones, before the usual one, each
             on a fresh batch of G's clips (no gradient to G) and the iteration's real batch.
         seed: randomness of noise, crops and augmentation.
@@ -107,7 +114,7 @@ class VideoGAN(L.LightningModule):
                  lr_d: float = 0.002, beta1: float = 0.0, beta2: float = 0.99, r1_gamma: float = 1.0,
                  r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
                  blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
-                 mode_seeking: float = 0.0, d_steps: int = 1):
+                 mode_seeking: float = 0.0, mode_seeking_pool: int = 1, d_steps: int = 1):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
@@ -238,7 +245,7 @@ class VideoGAN(L.LightningModule):
             logits_gen = self.D(self._augment(fake, gen)).float()
             loss_g = F.softplus(-logits_gen).mean()
             if h.mode_seeking > 0 and b >= 2:
-                loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z)
+                loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z, h.mode_seeking_pool)
             opt_g.zero_grad(set_to_none=True)
             self.manual_backward(loss_g)
             opt_g.step()
