@@ -180,6 +180,28 @@ def test_generator_gradients_reach_every_parameter():
     assert not missing
 
 
+@pytest.mark.parametrize("synthesis", ["modulated", "batchnorm"])
+def test_output_clamp_keeps_pixels_in_range_and_passes_gradients_through(synthesis):
+    """With output_clamp, G's clips lie in [-1, 1] exactly where the unclamped network's do, and pixels
+    past the range still get the gradient they would have had (straight through)."""
+    kwargs = dict(synthesis=synthesis, rgb_gain=8.0) if synthesis == "modulated" else dict(synthesis=synthesis)
+    free, clamped = tiny_generator(16, 12, **kwargs), tiny_generator(16, 12, output_clamp=True, **kwargs)
+    if synthesis == "batchnorm":
+        with torch.no_grad():
+            for G in (free, clamped):
+                G.to_rgb.weight.mul_(8.0)  # push some pixels past the range
+    z = noise(free, 2, 4, 0)
+    a, b = free(z), clamped(z)
+    assert (a.abs() > 1).float().mean() > 0.05
+    assert b.abs().max() <= 1.0 and torch.equal(b, a.clamp(-1, 1))
+    grads = []
+    for G in (free, clamped):
+        G.zero_grad()
+        (G(z) * torch.linspace(-1, 1, a.numel()).reshape(a.shape)).sum().backward()
+        grads.append(torch.cat([p.grad.flatten() for p in G.parameters() if p.grad is not None]))
+    assert torch.allclose(grads[0], grads[1])
+
+
 @pytest.mark.parametrize("square", [True, False])
 @pytest.mark.parametrize("hw,frames,clip", [((96, 54), 16, 16), ((58, 32), 32, 32), ((32, 18), 16, 12)])
 def test_discriminator_one_logit_per_clip(hw, frames, clip, square):

@@ -155,6 +155,9 @@ class Generator(nn.Module):
     noise padding is about the longest period). ``temporal_channels``/``frame_channels`` are the
     full-width output channels of the temporal and per-frame blocks, scaled by ``width_mult``;
     ``temporal_up``/``frame_up`` name the blocks that double space (the reference's T1, T3, F0, F2).
+    ``output_clamp`` clips the clips to the pixel range [-1, 1] on the way out but passes gradients
+    through as if it did not: real clips never leave that range, so without it D can tell a fake by a
+    pixel a little past white, and G has to hold the background exactly at the edge.
     """
 
     def __init__(self, height: int = 96, width: int = 54, width_mult: float = 1.0, noise_channels: int = 8,
@@ -164,11 +167,13 @@ class Generator(nn.Module):
                  temporal_up=(1, 3), frame_up=(0, 2), input_channels: int | None = None,
                  w_filter_taps: int = 13, mapping_lr_mul: float = 0.01, rgb_gain: float = 0.25,
                  magnitude_beta: float | None = 0.999, clamp: float | None = 256.0,
-                 rgb_offset: tuple[float, float, float] | None = None, synthesis: str = "modulated"):
+                 rgb_offset: tuple[float, float, float] | None = None, synthesis: str = "modulated",
+                 output_clamp: bool = False):
         super().__init__()
         if synthesis not in ("modulated", "batchnorm"):
             raise VgtrajError(f"generator synthesis must be 'modulated' or 'batchnorm', got {synthesis!r}")
         self.synthesis = synthesis
+        self.output_clamp = output_clamp
         if height < 1 or width < 1:
             raise VgtrajError(f"generator size must be positive, got {height}x{width}")
         if w_filter_taps % 2 == 0:
@@ -310,8 +315,12 @@ class Generator(nn.Module):
         for block in self.frame_blocks:
             x = block.finish(block(x, w_frames))
         if self.synthesis == "batchnorm":
-            return self.to_rgb(x)
-        return self.to_rgb(x, w_frames) * self.rgb_gain + self.rgb_offset.to(x.dtype)[None, :, None, None, None]
+            rgb = self.to_rgb(x)
+        else:
+            rgb = self.to_rgb(x, w_frames) * self.rgb_gain + self.rgb_offset.to(x.dtype)[None, :, None, None, None]
+        if self.output_clamp:  # [-1, 1] forward, identity backward (straight through)
+            rgb = rgb + (rgb.clamp(-1.0, 1.0) - rgb).detach()
+        return rgb
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         """z [B, noise_channels, T + num_extra_noise_frames] → video [B, 3, T, H, W]."""
