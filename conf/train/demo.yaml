@@ -1,10 +1,12 @@
-# demo: the `make demo` run on CPU. A fixed number of iterations, so the same command gives the same
-# model on any machine; frames at the cpu raster (32x18, conf/raster/cpu.yaml).
+# demo: the `make demo` run on CPU. A fixed number of iterations, so the same command does the same work
+# on any machine (and the same model on the same CPU; another CPU's float rounding gives another run);
+# frames at the cpu raster (32x18, conf/raster/cpu.yaml).
 # The network is the probe's (conf/train/probe.yaml): the BatchNorm synthesis at width 1/8 with mode
 # seeking, chosen with `vgtraj bench capacity` and `vgtraj bench learn` (numbers in docs/learning.md),
 # except that R1 gamma stays 1 and the noise periods 8-128 frames here (the probe: 0.1 and 32-256). On
 # the demo's SUMO clips, gamma 0.1 drew 0.18x the real agents per frame at 750 iterations, the slower
-# noise 0.28x, both 0.94x with the ego in 38 % of frames; these settings drew 0.74x.
+# noise 0.28x, both 0.94x with the ego in 38 % of frames; these settings drew 0.74x in that run, and
+# 0.15-0.49x with other seeds or on another CPU: one run is not a measurement (docs/learning.md).
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
 #   vgtraj train --config demo --data.shards runs/demo/shards
