@@ -201,3 +201,38 @@ def test_d_steps_gives_D_that_many_steps_per_iteration(run, tmp_path):
     assert any(not torch.equal(g_base[k], g_critic[k]) for k in g_base)
     with pytest.raises(VgtrajError, match="d_steps must be at least 1"):
         run_train(tiny_train_args(run.parent / "shards", tmp_path / "bad", max_steps=1, extra=["--model.d_steps", "0"]))
+
+
+def test_lookahead_pulls_G_and_D_back_to_slow_weights_every_k_iterations_and_resumes_exactly(run, tmp_path):
+    """model.lookahead_k 4, alpha 0.25: iterations 0-3 run as without lookahead; after iteration 3 every
+    weight of G and D sits a quarter of the way from its start (the slow copy, untouched until then) to
+    where the plain run got, and the slow copy equals it. A run resumed from iteration 2 repeats it exactly."""
+    from vgtraj.training.module import build_discriminator, build_generator
+
+    shards = run.parent / "shards"
+    root = tmp_path / "lookahead"
+    look = ["--model.lookahead_k", "4", "--model.lookahead_alpha", "0.25"]
+    run_train(tiny_train_args(shards, root, max_steps=4, extra=look))
+    base_mid, base_end = (load_checkpoint(run / "checkpoints" / f"iter-000000{i}.ckpt") for i in (2, 4))
+    mid, end = (load_checkpoint(root / "checkpoints" / f"iter-000000{i}.ckpt") for i in (2, 4))
+    h = end["hyper_parameters"]
+    names = [f"G.{n}" for n, _ in build_generator(h).named_parameters()]
+    names += [f"D.{n}" for n, _ in build_discriminator(h).named_parameters()]
+    start = {n: mid["state_dict"][f"lookahead.slow{i}"] for i, n in enumerate(names)}
+    assert all(torch.equal(mid["state_dict"][n], base_mid["state_dict"][n]) for n in names)  # no sync yet
+    moved = 0
+    for i, n in enumerate(names):
+        expected = start[n] + 0.25 * (base_end["state_dict"][n] - start[n])
+        assert torch.allclose(end["state_dict"][n], expected, atol=1e-7), n
+        assert torch.equal(end["state_dict"][f"lookahead.slow{i}"], end["state_dict"][n])
+        moved += not torch.equal(start[n], base_end["state_dict"][n])
+    assert moved > len(names) // 2  # the plain run moved most weights, so the pull-back is a real change
+
+    resumed = tmp_path / "resumed"
+    run_train(tiny_train_args(shards, resumed, max_steps=4,
+                              extra=[*look, "--ckpt_path", str(root / "checkpoints" / "iter-0000002.ckpt")]))
+    again = load_checkpoint(resumed / "checkpoints" / "last.ckpt")["state_dict"]
+    assert all(torch.equal(v, again[k]) for k, v in end["state_dict"].items())
+    with pytest.raises(VgtrajError, match="lookahead_alpha in"):
+        run_train(tiny_train_args(shards, tmp_path / "bad", max_steps=1, extra=["--model.lookahead_k", "2",
+                                                                                "--model.lookahead_alpha", "0"]))

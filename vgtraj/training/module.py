@@ -22,6 +22,7 @@ import yaml
 
 from vgtraj.errors import VgtrajError
 from vgtraj.training.ema import ema_beta, update_ema
+from vgtraj.training.lookahead import SlowWeights
 
 DEFAULT_RASTER = {"height": 96, "width": 54, "fps": 10.0}
 
@@ -105,6 +106,9 @@ class VideoGAN(L.LightningModule):
         mode_seeking_pool: block size (pixels) over which the mode-seeking term compares clips (1 = pixels).
         d_steps: D steps per iteration (WGAN's n_critic); the extra ones, before the usual one, each
             on a fresh batch of G's clips (no gradient to G) and the iteration's real batch.
+        lookahead_k, lookahead_alpha: lookahead-minmax (``vgtraj.training.lookahead``): every
+            ``lookahead_k`` iterations G's and D's weights are pulled back to slow copies moved
+            ``lookahead_alpha`` of the way to them (0 = off).
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -114,13 +118,17 @@ class VideoGAN(L.LightningModule):
                  lr_d: float = 0.002, beta1: float = 0.0, beta2: float = 0.99, r1_gamma: float = 1.0,
                  r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
                  blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
-                 mode_seeking: float = 0.0, mode_seeking_pool: int = 1, d_steps: int = 1):
+                 mode_seeking: float = 0.0, mode_seeking_pool: int = 1, d_steps: int = 1,
+                 lookahead_k: int = 0, lookahead_alpha: float = 0.5):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
         generator, discriminator, augment = (_parsed_values(d) for d in (generator, discriminator, augment))
         if d_steps < 1:
             raise VgtrajError(f"model.d_steps must be at least 1, got {d_steps}")
+        if lookahead_k < 0 or not 0.0 < lookahead_alpha <= 1.0:
+            raise VgtrajError(f"model.lookahead_k must be >= 0 and lookahead_alpha in (0, 1], got "
+                              f"{lookahead_k} and {lookahead_alpha}")
         if gen_frames < train_frames:
             raise VgtrajError(f"model.gen_frames ({gen_frames}) must be >= train_frames ({train_frames})")
         self.save_hyperparameters()
@@ -129,6 +137,7 @@ class VideoGAN(L.LightningModule):
         self.G = build_generator(self.hparams)
         self.D = build_discriminator(self.hparams)
         self.G_ema = copy.deepcopy(self.G).eval().requires_grad_(False)
+        self.lookahead = SlowWeights(self.G, self.D) if lookahead_k > 0 else None
         self.augment_cfg = AugmentConfig(**(augment or {}))
         self.register_buffer("nimg", torch.zeros((), dtype=torch.int64))  # clips seen, all ranks
         self.skipped_clips = 0  # short/unreadable clips skipped by this rank's data stream
@@ -249,6 +258,8 @@ class VideoGAN(L.LightningModule):
             opt_g.zero_grad(set_to_none=True)
             self.manual_backward(loss_g)
             opt_g.step()
+        if self.lookahead is not None and (iteration + 1) % h.lookahead_k == 0:
+            self.lookahead.sync(h.lookahead_alpha, self.G, self.D)
         logging_step = (iteration + 1) % max(1, self.trainer.log_every_n_steps) == 0
         dynamics = self._dynamics(z, whole, real) if logging_step else {}
         clips = b * self.trainer.world_size
