@@ -7,10 +7,11 @@ import json
 import numpy as np
 from scipy.ndimage import uniform_filter
 from test_training_fixtures import box_clip, trained_run
+from torch import nn
 
 from vgtraj.cli import main
 from vgtraj.models import Discriminator
-from vgtraj.training.separability import fresh_d_accuracy, real_windows
+from vgtraj.training.separability import agent_sensitivity, erase_agents, fresh_d_accuracy, real_windows
 
 
 def _boxes(n: int, seed: int) -> np.ndarray:
@@ -48,3 +49,49 @@ def test_bench_separability_reads_a_checkpoint_and_its_shards(tmp_path_factory, 
     assert code == 0
     assert result["held_out"] == 8 and result["frames"] == 8 and result["iteration"] == 4
     assert 0.0 <= result["accuracy"] <= 1.0
+    own = result["run_d_agents"]  # the box shards' boxes are agents: the run's own D is read on them
+    assert own["windows_with_agents"] >= 1 and 0.0 <= own["erased_lower_share"] <= 1.0
+
+
+PALETTE = {"background": [255, 255, 255], "lane": [200, 200, 200], "ego": [0, 0, 0], "red": [255, 0, 0]}
+
+
+def _street(n: int, agent: bool) -> np.ndarray:
+    """Windows [n,4,12,10,3]: white, a grey lane in columns 2-7, a black ego, a red signal, and (if
+    ``agent``) a violet box inside the lane that moves down a row per frame."""
+    w = np.full((n, 4, 12, 10, 3), 255, np.uint8)
+    w[:, :, :, 2:8] = PALETTE["lane"]
+    w[:, :, 8:10, 4:6] = PALETTE["ego"]
+    w[:, :, 0, 9] = PALETTE["red"]
+    if agent:
+        for t in range(4):
+            w[:, t, 1 + t:3 + t, 4:6] = (90, 50, 170)
+    return w
+
+
+class _Saturation(nn.Module):
+    """A stand-in D whose score is the clip's colour saturation (max - min channel), times ``sign``."""
+
+    def __init__(self, sign: float):
+        super().__init__()
+        self.sign = sign
+
+    def forward(self, video):
+        return self.sign * (video.amax(1) - video.amin(1)).mean(dim=(1, 2, 3))
+
+
+def test_erase_agents_paints_the_agents_with_the_road_under_them_and_nothing_else():
+    windows = np.concatenate([_street(2, agent=True), _street(1, agent=False)])
+    erased, had = erase_agents(windows, PALETTE)
+    assert had.tolist() == [True, True, False]
+    assert np.array_equal(erased[:2], np.broadcast_to(_street(1, agent=False), erased[:2].shape))
+    assert np.array_equal(erased[2], windows[2]) and erased.dtype == np.uint8
+
+
+def test_agent_sensitivity_tells_a_d_that_rewards_agents_from_one_that_counts_them_against_a_clip():
+    real = np.concatenate([_street(6, agent=True), _street(2, agent=False)])
+    rewards = agent_sensitivity(_Saturation(1.0), real, PALETTE, batch=4)
+    punishes = agent_sensitivity(_Saturation(-1.0), real, PALETTE, fake=real[:4], batch=4)
+    assert rewards["windows_with_agents"] == 6 and rewards["erased_lower_share"] == 1.0
+    assert rewards["d_real"] > rewards["d_real_agents_erased"]
+    assert punishes["erased_lower_share"] == 0.0 and "d_generated" in punishes

@@ -68,7 +68,9 @@ def register(commands, bench) -> None:
         description="A two-sample test with the run's own D architecture: a fresh D is trained on real clips "
         "against a fixed set of G_ema clips (no G step, no R1) and scored on held-out clips of both. accuracy "
         "near 0.5: D cannot see a difference; near 1: it can. A run whose own D loss sat at chance while a fresh "
-        "D separates its samples has a problem in the game, not in D's capacity.")
+        "D separates its samples has a problem in the game, not in D's capacity. run_d_agents: the run's own D on "
+        "real windows with their agents and with them painted out (erased_lower_share near 1: D rewards agents; "
+        "at or below 0.5 it does not, and G gets no reason to draw them).")
     bsep.add_argument("--ckpt", required=True, help="checkpoint (last.ckpt or iter-*.ckpt)")
     bsep.add_argument("--real", required=True, nargs="+", metavar="SHARDS", help="real shards the run trained on")
     bsep.add_argument("--num", type=int, default=64, help="clips on each side, half trained on, half held out")
@@ -363,8 +365,19 @@ def _bench_separability(args) -> int:
 
     from vgtraj.errors import VgtrajError
     from vgtraj.shards import iter_clips
-    from vgtraj.training.generate import clip_seed, generator_from_checkpoint, load_checkpoint, synthesize
-    from vgtraj.training.separability import discriminator_factory, fresh_d_accuracy, real_windows
+    from vgtraj.training.generate import (
+        clip_seed,
+        fitting_weights,
+        generator_from_checkpoint,
+        load_checkpoint,
+        synthesize,
+    )
+    from vgtraj.training.separability import (
+        agent_sensitivity,
+        discriminator_factory,
+        fresh_d_accuracy,
+        real_windows,
+    )
 
     if args.num < 4 or args.steps < 1:
         raise VgtrajError("--num must be at least 4 and --steps at least 1")
@@ -372,19 +385,27 @@ def _bench_separability(args) -> int:
     make_d, frames = discriminator_factory(ckpt, args.ckpt)
     G, hparams, info = generator_from_checkpoint(args.ckpt, torch.device("cpu"), ckpt)  # one read
     try:
-        clips = [c.frames for c in itertools.islice(iter_clips(args.real), args.num)]  # bounded memory
-        real = real_windows(clips, frames, args.num, args.seed)
+        clips = list(itertools.islice(iter_clips(args.real), args.num))  # bounded memory
+        real = real_windows([c.frames for c in clips], frames, args.num, args.seed)
     except ValueError as exc:
         raise VgtrajError(f"{' '.join(args.real)}: {exc}") from None
     fake = synthesize(G, [clip_seed(args.seed, i) for i in range(args.num)], frames, torch.device("cpu"))
     if fake.shape[1:] != real.shape[1:]:
         raise VgtrajError(f"generated clips {fake.shape[1:]} and real windows {real.shape[1:]} differ in shape: "
                           "are these the shards the run trained on?")
+    run_d = make_d()
+    run_d.load_state_dict(fitting_weights(args.ckpt, ckpt, "D.", make_d, "discriminator"))
+    palette = clips[0].meta.get("palette") if isinstance(clips[0].meta.get("palette"), dict) else None
+    try:  # before the fresh D trains: the same windows, the run's own D
+        own = agent_sensitivity(run_d, real, palette, fake, args.batch) if palette else None
+    except ValueError as exc:
+        own = {"skipped": str(exc)}
     beta1 = float(hparams.get("beta1", 0.0))
     result = fresh_d_accuracy(make_d, real, fake, steps=args.steps, batch=args.batch,
                               lr=args.lr or float(hparams.get("lr_d", 0.002)),
                               betas=(beta1, float(hparams.get("beta2", 0.99))), seed=args.seed)
-    result.update(source=args.ckpt, iteration=info["iteration"], frames=frames)
+    result.update(source=args.ckpt, iteration=info["iteration"], frames=frames,
+                  run_d_agents=own or {"skipped": "the real clips' meta has no palette"})
     print(json.dumps(result, sort_keys=True))
     return 0
 

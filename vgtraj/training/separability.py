@@ -83,3 +83,51 @@ def real_windows(clips: list, frames: int, count: int, seed: int = 0) -> np.ndar
             start = int(rng.integers(0, len(clips[i]) - frames + 1))
             out.append(clips[i][start:start + frames])
     return np.stack(out)
+
+
+def erase_agents(windows: np.ndarray, palette: dict, tol: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """Real windows [N,T,H,W,3] uint8 with their agents painted out, and which windows had any.
+
+    Real clips hold only palette colours (background, lanes, ego, signals) and the agents' own colours,
+    which keep far from all of them (``vgtraj.raster.colors``). Every pixel further than ``tol`` from each
+    palette colour is an agent's; it takes the colour of the nearest palette-coloured pixel of its frame
+    (the road or background it covered)."""
+    from scipy.ndimage import distance_transform_edt
+
+    colours = np.asarray(list(palette.values()), np.int16)
+    out = windows.copy()
+    had = np.zeros(len(windows), bool)
+    for n, window in enumerate(windows):  # one window at a time: bounded memory at any raster size
+        agent = (np.abs(window[..., None, :].astype(np.int16) - colours).max(-1) > tol).all(-1)
+        for t in np.flatnonzero(agent.any(axis=(1, 2))):
+            if agent[t].all():
+                continue  # nothing to take a colour from
+            _, (rows, cols) = distance_transform_edt(agent[t], return_indices=True)
+            out[n, t] = window[t][rows, cols]
+            had[n] = True
+    return out, had
+
+
+@torch.no_grad()
+def agent_sensitivity(D, real: np.ndarray, palette: dict, fake: np.ndarray | None = None, batch: int = 16) -> dict:
+    """The run's own D on real windows with their agents and on the same windows with them painted out
+    (``erase_agents``), over the windows that had agents. A D that rewards agents scores the originals
+    higher: ``erased_lower_share`` near 1. Near 0.5 it ignores them, below it counts them against a clip,
+    and then G is pushed to draw none (docs/learning.md)."""
+    erased, had = erase_agents(real, palette)
+    keep = np.flatnonzero(had)
+    if len(keep) < 2:
+        raise ValueError(f"only {len(keep)} of {len(real)} real windows show an agent")
+    D = D.eval()
+
+    def scores(clips):
+        return torch.cat([D(uint8_to_videos(clips[i:i + batch])).float().flatten()
+                          for i in range(0, len(clips), batch)]).numpy()
+
+    with_agents, without = scores(real[keep]), scores(erased[keep])
+    out = {"windows_with_agents": int(len(keep)), "d_real": round(float(with_agents.mean()), 4),
+           "d_real_agents_erased": round(float(without.mean()), 4),
+           "erased_lower_share": round(float(np.mean(without < with_agents)), 4)}
+    if fake is not None:
+        out["d_generated"] = round(float(scores(fake).mean()), 4)
+    return out
