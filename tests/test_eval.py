@@ -203,6 +203,8 @@ def test_callback_logs_scene_statistics_during_training(tmp_path_factory, tmp_pa
         rows = [r for r in csv.DictReader(f) if r.get("eval/structure/agents_per_frame")]
     assert rows and {"eval/mean_jsd", "eval/structure/ego_present", "eval/structure_real/lane_share",
                      "eval/features_above_floor"} <= set(rows[0])
+    d_read = [r for r in rows if r.get("eval/d_agents/erased_lower_share")]  # the run's D on real agents
+    assert d_read and all(0.0 <= float(r["eval/d_agents/erased_lower_share"]) <= 1.0 for r in d_read)
     html = (tmp_path / "report.html").read_text()  # written by the callback itself
     assert "id='learning-curves'" in html and "eval/structure/lane_share" in html
     assert main(["report", str(tmp_path)]) == 0

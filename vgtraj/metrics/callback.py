@@ -9,7 +9,10 @@ Generates ``num_clips`` clips of ``seconds`` with the module's ``G_ema`` (throug
   ``eval/structure_real/<measure>``; it needs no tracks, so it moves from the first evaluations on;
 * the divergences of the nine features (``eval/<feature>/jsd``, ``eval/mean_jsd``,
   ``eval/features_above_floor``; a feature the samples never show counts as JSD 1), the three
-  paper figures and the binned PDFs.
+  paper figures and the binned PDFs;
+* whether the run's D rewards agents (``eval/d_agents/erased_lower_share``, ``eval/d_agents/score_drop``):
+  its scores of real windows with and without their agents (``agent_sensitivity`` of
+  ``vgtraj.training.separability``), so a curve shows when D starts asking G for them.
 
 Real statistics are computed once per fit and kept in memory. ``vgtraj report RUN_DIR`` plots every
 ``eval/*`` column of the run's metrics.csv against the iteration. Runs on global rank zero only; the
@@ -22,6 +25,7 @@ import logging
 from pathlib import Path
 
 import lightning as L
+import numpy as np
 import torch
 
 from vgtraj.errors import VgtrajError
@@ -63,6 +67,8 @@ class SceneStatsEval(L.Callback):
         self.seed, self.save_dir, self.at_end, self.report = seed, save_dir, at_end, report
         self._real = None
         self._real_structure: dict | None = None
+        self._windows: list = []  # real windows of D's length, for the D read (``_keeping_windows``)
+        self._palette: dict | None = None
         self._last_step = -1
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
@@ -95,11 +101,39 @@ class SceneStatsEval(L.Callback):
                     "SceneStatsEval needs real= shards (the data module exposes no shard_paths)"
                 )
             specs = [specs] if isinstance(specs, str) else list(specs)
-            clips = islice(iter_clips(specs), self.max_real_clips)
+            clips = self._keeping_windows(islice(iter_clips(specs), self.max_real_clips),
+                                          int(trainer.lightning_module.hparams.get("train_frames", 0)))
             self._real = side_from_clips(clips, "real", params, [str(s) for s in specs], 0, progress=False)
             self._real_structure = side_structure(self._real)
             self._real.structure_frames = []  # measured once; the frames need not stay in memory
         return self._real
+
+    def _keeping_windows(self, clips, frames: int, keep: int = 32):
+        """Pass ``clips`` through, keeping the first ``frames`` of the first ``keep`` long enough (D's input
+        size) and their palette, for the D read (bounded memory: the clips themselves are not kept)."""
+        self._windows, self._palette = [], None
+        for clip in clips:
+            palette = clip.meta.get("palette")
+            if frames and len(self._windows) < keep and len(clip.frames) >= frames and isinstance(palette, dict):
+                self._windows.append(clip.frames[:frames].copy())
+                self._palette = self._palette or palette
+            yield clip
+
+    def _d_agents(self, pl_module) -> dict:
+        """``eval/d_agents/*`` from the run's D on the kept real windows, or nothing when none show agents."""
+        from vgtraj.training.separability import agent_sensitivity
+
+        if len(self._windows) < 4 or self._palette is None:
+            return {}
+        was_training = pl_module.D.training
+        try:
+            read = agent_sensitivity(pl_module.D, np.stack(self._windows), self._palette, batch=16)
+        except ValueError:  # fewer than two windows show an agent
+            return {}
+        finally:
+            pl_module.D.train(was_training)
+        return {"eval/d_agents/erased_lower_share": read["erased_lower_share"],
+                "eval/d_agents/score_drop": round(read["d_real"] - read["d_real_agents_erased"], 4)}
 
     def generated_clips(self, pl_module) -> list:
         """``num_clips`` G_ema clips as Clip objects with the data's raster meta (for the extraction)."""
@@ -163,6 +197,7 @@ class SceneStatsEval(L.Callback):
         out = Path(self.save_dir or Path(trainer.default_root_dir) / "eval") / f"iter-{step:07d}"
         figures = eval_figures(pdfs, config, result, out)
         scalars = eval_scalars(result)
+        scalars.update(self._d_agents(pl_module))
         for logger in trainer.loggers:
             experiment = getattr(logger, "experiment", None)
             if type(logger).__name__ == "WandbLogger" and experiment is not None:

@@ -119,10 +119,11 @@ def agent_sensitivity(D, real: np.ndarray, palette: dict, fake: np.ndarray | Non
     if len(keep) < 2:
         raise ValueError(f"only {len(keep)} of {len(real)} real windows show an agent")
     D = D.eval()
+    device = next(D.parameters(), torch.zeros(())).device
 
     def scores(clips):
-        return torch.cat([D(uint8_to_videos(clips[i:i + batch])).float().flatten()
-                          for i in range(0, len(clips), batch)]).numpy()
+        return torch.cat([D(uint8_to_videos(clips[i:i + batch]).to(device)).float().flatten()
+                          for i in range(0, len(clips), batch)]).cpu().numpy()
 
     with_agents, without = scores(real[keep]), scores(erased[keep])
     out = {"windows_with_agents": int(len(keep)), "d_real": round(float(with_agents.mean()), 4),
