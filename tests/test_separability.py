@@ -90,7 +90,9 @@ def test_erase_agents_paints_the_agents_with_the_road_under_them_and_nothing_els
 
 def test_agent_sensitivity_tells_a_d_that_rewards_agents_from_one_that_counts_them_against_a_clip():
     real = np.concatenate([_street(6, agent=True), _street(2, agent=False)])
-    rewards = agent_sensitivity(_Saturation(1.0), real, PALETTE, batch=4)
+    rewarding_d = _Saturation(1.0).train()
+    rewards = agent_sensitivity(rewarding_d, real, PALETTE, batch=4)
+    assert rewarding_d.training  # read in eval mode, handed back in training mode (the callback reads mid-run)
     punishes = agent_sensitivity(_Saturation(-1.0), real, PALETTE, fake=real[:4], batch=4)
     assert rewards["windows_with_agents"] == 6 and rewards["erased_lower_share"] == 1.0
     assert rewards["d_real"] > rewards["d_real_agents_erased"]

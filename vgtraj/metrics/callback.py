@@ -125,13 +125,10 @@ class SceneStatsEval(L.Callback):
 
         if len(self._windows) < 4 or self._palette is None:
             return {}
-        was_training = pl_module.D.training
         try:
             read = agent_sensitivity(pl_module.D, np.stack(self._windows), self._palette, batch=16)
         except ValueError:  # fewer than two windows show an agent
             return {}
-        finally:
-            pl_module.D.train(was_training)
         return {"eval/d_agents/erased_lower_share": read["erased_lower_share"],
                 "eval/d_agents/score_drop": round(read["d_real"] - read["d_real_agents_erased"], 4)}
 

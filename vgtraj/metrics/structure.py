@@ -75,8 +75,8 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
         ego_frames += np.unique(det["frame"][ego]).size
     frames = n * t
     lane = np.asarray(pal["lane"], np.int16)
-    near = _near_colour(clips, lane, cfg.lane_tol)
-    background = _near_colour(clips, np.asarray(pal["background"], np.int16), cfg.lane_tol)
+    near = near_colour(clips, lane, cfg.lane_tol)
+    background = near_colour(clips, np.asarray(pal["background"], np.int16), cfg.lane_tol)
     pair = _pairwise_l1(clips, cfg)
     temporal, changed = _temporal(clips, cfg.lane_tol)
     diversity = None
@@ -92,7 +92,7 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
     }
 
 
-def _near_colour(clips: np.ndarray, colour: np.ndarray, tol: int) -> np.ndarray:
+def near_colour(clips: np.ndarray, colour: np.ndarray, tol: int) -> np.ndarray:
     """[N,T,H,W] bool: every channel within ``tol`` of ``colour`` (channel by channel: no int16 copy)."""
     near = np.ones(clips.shape[:-1], bool)
     for k in range(3):

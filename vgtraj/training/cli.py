@@ -365,13 +365,7 @@ def _bench_separability(args) -> int:
 
     from vgtraj.errors import VgtrajError
     from vgtraj.shards import iter_clips
-    from vgtraj.training.generate import (
-        clip_seed,
-        fitting_weights,
-        generator_from_checkpoint,
-        load_checkpoint,
-        synthesize,
-    )
+    from vgtraj.training.generate import clip_seed, generator_from_checkpoint, load_checkpoint, synthesize
     from vgtraj.training.separability import (
         agent_sensitivity,
         discriminator_factory,
@@ -382,7 +376,7 @@ def _bench_separability(args) -> int:
     if args.num < 4 or args.steps < 1:
         raise VgtrajError("--num must be at least 4 and --steps at least 1")
     ckpt = load_checkpoint(args.ckpt)
-    make_d, frames = discriminator_factory(ckpt, args.ckpt)
+    make_d, frames, run_d_state = discriminator_factory(ckpt, args.ckpt)
     G, hparams, info = generator_from_checkpoint(args.ckpt, torch.device("cpu"), ckpt)  # one read
     try:
         clips = list(itertools.islice(iter_clips(args.real), args.num))  # bounded memory
@@ -394,8 +388,9 @@ def _bench_separability(args) -> int:
         raise VgtrajError(f"generated clips {fake.shape[1:]} and real windows {real.shape[1:]} differ in shape: "
                           "are these the shards the run trained on?")
     run_d = make_d()
-    run_d.load_state_dict(fitting_weights(args.ckpt, ckpt, "D.", make_d, "discriminator"))
-    palette = clips[0].meta.get("palette") if isinstance(clips[0].meta.get("palette"), dict) else None
+    run_d.load_state_dict(run_d_state)
+    palette = clips[0].meta.get("palette")
+    palette = palette if isinstance(palette, dict) else None
     try:  # before the fresh D trains: the same windows, the run's own D
         own = agent_sensitivity(run_d, real, palette, fake, args.batch) if palette else None
     except ValueError as exc:

@@ -25,11 +25,7 @@ class SlowWeights(nn.Module):
     @torch.no_grad()
     def sync(self, alpha: float, *modules: nn.Module) -> None:
         """``slow <- slow + alpha * (fast - slow)``, then ``fast <- slow``, for every parameter."""
-        params = _parameters(modules)
-        slows = list(self.buffers())
-        if len(params) != len(slows):
-            raise ValueError(f"lookahead holds {len(slows)} slow weights, the modules have {len(params)} parameters")
-        for p, slow in zip(params, slows):
+        for p, slow in zip(_parameters(modules), self.buffers(), strict=True):
             slow.lerp_(p.detach(), alpha)
             p.copy_(slow)
 

@@ -58,14 +58,15 @@ def fresh_d_accuracy(make_d, real: np.ndarray, fake: np.ndarray, steps: int = 15
 
 
 def discriminator_factory(ckpt: dict, path) -> tuple:
-    """(a maker of fresh D's of the checkpoint's architecture, D's clip frames); the architecture is
-    checked against the stored D weights first (:func:`~vgtraj.training.generate.fitting_weights`)."""
+    """(a maker of fresh D's of the checkpoint's architecture, D's clip frames, the run's own D weights);
+    the architecture is checked against the stored D weights first
+    (:func:`~vgtraj.training.generate.fitting_weights`)."""
     from vgtraj.training.generate import fitting_weights
     from vgtraj.training.module import build_discriminator
 
     hp = ckpt["hyper_parameters"]
-    fitting_weights(path, ckpt, "D.", lambda: build_discriminator(hp), "discriminator")
-    return (lambda: build_discriminator(hp)), int(hp.get("train_frames", 128))
+    state = fitting_weights(path, ckpt, "D.", lambda: build_discriminator(hp), "discriminator")
+    return (lambda: build_discriminator(hp)), int(hp.get("train_frames", 128)), state
 
 
 def real_windows(clips: list, frames: int, count: int, seed: int = 0) -> np.ndarray:
@@ -94,11 +95,13 @@ def erase_agents(windows: np.ndarray, palette: dict, tol: int = 30) -> tuple[np.
     (the road or background it covered)."""
     from scipy.ndimage import distance_transform_edt
 
+    from vgtraj.metrics.structure import near_colour
+
     colours = np.asarray(list(palette.values()), np.int16)
     out = windows.copy()
     had = np.zeros(len(windows), bool)
     for n, window in enumerate(windows):  # one window at a time: bounded memory at any raster size
-        agent = (np.abs(window[..., None, :].astype(np.int16) - colours).max(-1) > tol).all(-1)
+        agent = ~np.logical_or.reduce([near_colour(window, c, tol) for c in colours])
         for t in np.flatnonzero(agent.any(axis=(1, 2))):
             if agent[t].all():
                 continue  # nothing to take a colour from
@@ -113,22 +116,28 @@ def agent_sensitivity(D, real: np.ndarray, palette: dict, fake: np.ndarray | Non
     """The run's own D on real windows with their agents and on the same windows with them painted out
     (``erase_agents``), over the windows that had agents. A D that rewards agents scores the originals
     higher: ``erased_lower_share`` near 1. Near 0.5 it ignores them, below it counts them against a clip,
-    and then G is pushed to draw none (docs/learning.md)."""
+    and then G is pushed to draw none (docs/learning.md). D is read in eval mode and left in the mode it
+    came in."""
     erased, had = erase_agents(real, palette)
     keep = np.flatnonzero(had)
     if len(keep) < 2:
         raise ValueError(f"only {len(keep)} of {len(real)} real windows show an agent")
-    D = D.eval()
     device = next(D.parameters(), torch.zeros(())).device
 
     def scores(clips):
         return torch.cat([D(uint8_to_videos(clips[i:i + batch]).to(device)).float().flatten()
                           for i in range(0, len(clips), batch)]).cpu().numpy()
 
-    with_agents, without = scores(real[keep]), scores(erased[keep])
+    was_training = D.training
+    D.eval()
+    try:
+        with_agents, without = scores(real[keep]), scores(erased[keep])
+        generated = scores(fake) if fake is not None else None
+    finally:
+        D.train(was_training)
     out = {"windows_with_agents": int(len(keep)), "d_real": round(float(with_agents.mean()), 4),
            "d_real_agents_erased": round(float(without.mean()), 4),
            "erased_lower_share": round(float(np.mean(without < with_agents)), 4)}
-    if fake is not None:
-        out["d_generated"] = round(float(scores(fake).mean()), 4)
+    if generated is not None:
+        out["d_generated"] = round(float(generated.mean()), 4)
     return out
