@@ -56,6 +56,19 @@ def test_a_shimmer_is_not_motion(real):
     assert stats["temporal_change"] > 0.001
 
 
+def test_specks_count_as_agents_but_read_far_smaller_than_cars(real):
+    """Flat 2x2-pixel specks of an agent colour pass the detector (too small for its shape test), so a
+    count alone cannot tell them from cars; their median area can."""
+    arr, meta, stats = real
+    specks = np.full_like(arr, 255)
+    for row in range(10, arr.shape[2] - 10, 24):
+        specks[:, :, row:row + 2, 10:12] = (90, 50, 170)
+    read = structural_stats(specks, meta)
+    assert read["agents_per_frame"] >= 2 and read["agent_area_m2"] < 0.1 * stats["agent_area_m2"]
+    assert 4 < stats["agent_area_m2"] < 15  # cars of about 4.5 x 1.9 m, some cut by the edge
+    assert structural_stats(np.full_like(arr, 255), meta)["agent_area_m2"] is None
+
+
 def test_ego_must_have_the_size_of_a_car(real):
     arr, meta, _ = real
     big = arr.copy()

@@ -1,5 +1,8 @@
 """VideoGAN training through `vgtraj train`'s LightningCLI: learning, counters, checkpoints, exact resume."""
 
+import csv
+
+import numpy as np
 import pytest
 import torch
 from test_training_fixtures import tiny_train_args, trained_run
@@ -236,3 +239,49 @@ def test_lookahead_pulls_G_and_D_back_to_slow_weights_every_k_iterations_and_res
     with pytest.raises(VgtrajError, match="lookahead_alpha in"):
         run_train(tiny_train_args(shards, tmp_path / "bad", max_steps=1, extra=["--model.lookahead_k", "2",
                                                                                 "--model.lookahead_alpha", "0"]))
+
+
+def test_agent_negatives_score_the_real_batch_with_its_agents_painted_out_as_fakes(run, tmp_path):
+    """model.agent_negatives 0.5: the negatives are the batch's windows that show an agent, with no agent
+    pixel left; D's loss gains exactly 0.5 x the fake term on them; a run with it trains to a different D
+    and logs D's score of them. Without the data's palette the option is refused."""
+    from test_training_fixtures import PALETTE
+
+    from vgtraj.models.generator import uint8_to_videos
+    from vgtraj.training.module import VideoGAN
+    from vgtraj.training.separability import erase_agents
+
+    ckpt = load_checkpoint(run / "checkpoints" / "last.ckpt")
+    hparams = {k: v for k, v in ckpt["hyper_parameters"].items() if not k.startswith("_")}
+    model = VideoGAN(**{**hparams, "agent_negatives": 0.5})
+    model.load_state_dict(ckpt["state_dict"])
+    clips = [c.frames[:8] for c in iter_clips(run.parent / "shards") if c.num_frames >= 8][:4]
+    windows = np.stack([*clips, np.full_like(clips[0], 255)])  # the last: a white window, no agent
+    real = uint8_to_videos(windows)
+    negatives = model._agent_negatives(real)
+    erased, had = erase_agents(windows, PALETTE)
+    assert had.sum() >= 2 and not had[-1]  # the white window has no agent to erase
+    assert negatives.shape[0] == had.sum()
+    left = (negatives.permute(0, 2, 3, 4, 1) + 1) * 127.5
+    near = [(left - torch.tensor(c, dtype=left.dtype)).abs().amax(-1) <= 30 for c in PALETTE.values()]
+    assert torch.stack(near).any(0).all()  # every pixel is road, background, ego or a signal
+    assert torch.equal(negatives, uint8_to_videos(erased[had]))
+
+    fake = uint8_to_videos(windows[::-1].copy())
+    with torch.no_grad():
+        plain = model._d_loss(fake, real, torch.Generator().manual_seed(0))[0]
+        with_negatives = model._d_loss(fake, real, torch.Generator().manual_seed(0), negatives)[0]
+        gen = torch.Generator().manual_seed(0)  # the same augmentation draws, in the same order
+        model._augment(fake, gen), model._augment(real, gen)
+        extra = torch.nn.functional.softplus(model.D(model._augment(negatives, gen))).mean()
+    assert torch.allclose(with_negatives - plain, 0.5 * extra)
+
+    root = tmp_path / "negatives"
+    run_train(tiny_train_args(run.parent / "shards", root, max_steps=2, extra=["--model.agent_negatives", "0.5"]))
+    base, nda = (weights(load_checkpoint(r / "checkpoints" / "iter-0000002.ckpt"), "D.") for r in (run, root))
+    assert any(not torch.equal(base[k], nda[k]) for k in base)
+    rows = csv.DictReader(open(root / "metrics.csv"))
+    logged = [r["scores/agents_erased"] for r in rows if r.get("scores/agents_erased")]
+    assert len(logged) == 2 and all(np.isfinite(float(v)) for v in logged)  # D's score of the negatives, each step
+    with pytest.raises(VgtrajError, match="palette"):
+        VideoGAN(raster={"height": 24, "width": 16, "fps": 10.0}, agent_negatives=0.5).setup("fit")

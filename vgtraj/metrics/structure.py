@@ -8,6 +8,9 @@ Measures (the palette is the clip meta's, else the paper's):
 
 * ``agents_per_frame``: flat-coloured box-shaped blobs per frame, the project's own detector
   (``vgtraj.extract.detect``, category ``agent``), read without the renderer's ``agent_colors`` hint.
+* ``agent_area_m2``: the median area of those blobs (None without any). A count alone can be met by
+  specks: at the demo's iteration 750 G's "agents" had a median of 1.4 m² (4 pixels) where the real
+  clips' have 7.6 m², most of them cut by the frame's edge (docs/learning.md).
 * ``ego_present``: share of frames with the ego: a dark blob at the image centre (detector category
   ``ego``) whose area lies in ``ego_area_m2`` and whose rectangularity is at least ``ego_min_rect``.
 * ``lane_share``: share of pixels within ``lane_tol`` (per channel, 0..255) of the lane grey.
@@ -31,7 +34,7 @@ import numpy as np
 
 from vgtraj.errors import InputError
 
-KEYS = ("clips", "frames", "agents_per_frame", "ego_present", "lane_share", "background_share", "lights_per_frame",
+KEYS = ("clips", "frames", "agents_per_frame", "agent_area_m2", "ego_present", "lane_share", "background_share", "lights_per_frame",
         "unknown_per_frame", "pairwise_l1", "temporal_l1", "temporal_change", "diversity")
 
 
@@ -64,12 +67,14 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
     ppm = float(meta.get("ppm", det_cfg.default_ppm))
     px_area = 1.0 / (float(meta.get("ppm_along", ppm)) * float(meta.get("ppm_across", ppm)))
     counts = {AGENT: 0, LIGHT: 0, UNKNOWN: 0}
+    agent_areas = []
     ego_frames = 0
     for i in range(n):
         det = detect_clip(clips[i], meta, det_cfg, where=f"clip {i}")
         cat = det["category"]
         for c in counts:
             counts[c] += int(np.count_nonzero(cat == c))
+        agent_areas.append(det["area"][cat == AGENT])
         ego = (cat == EGO) & (det["area"] >= cfg.ego_area_m2[0]) & (det["area"] <= cfg.ego_area_m2[1]) & (
             det["rectangularity"] >= cfg.ego_min_rect) & (det["area"] >= 4 * px_area)
         ego_frames += np.unique(det["frame"][ego]).size
@@ -85,6 +90,7 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
     return {
         "clips": n, "frames": frames,
         "agents_per_frame": counts[AGENT] / frames, "ego_present": ego_frames / frames,
+        "agent_area_m2": float(np.median(np.concatenate(agent_areas))) if counts[AGENT] else None,
         "lane_share": float(near.mean()), "background_share": float(background.mean()), "lights_per_frame": counts[LIGHT] / frames,
         "unknown_per_frame": counts[UNKNOWN] / frames, "pairwise_l1": pair, "temporal_l1": temporal,
         "temporal_change": changed,

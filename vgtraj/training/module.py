@@ -109,6 +109,11 @@ class VideoGAN(L.LightningModule):
         lookahead_k, lookahead_alpha: lookahead-minmax (``vgtraj.training.lookahead``): every
             ``lookahead_k`` iterations G's and D's weights are pulled back to slow copies moved
             ``lookahead_alpha`` of the way to them (0 = off).
+        agent_negatives: weight of a third term in D's loss, the real windows of the batch with their
+            agents painted out (``erase_agents``) scored as fakes (negative data augmentation, Sinha et al.
+            2021; 0 = off). Left alone, D barely looks at agents: a third of real windows show none, so an
+            empty road looks real and G is never asked for agent boxes (docs/learning.md). This makes an
+            agent-free window look less real than it is, a bias toward traffic set by the weight.
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -119,7 +124,7 @@ class VideoGAN(L.LightningModule):
                  r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
                  blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
                  mode_seeking: float = 0.0, mode_seeking_pool: int = 1, d_steps: int = 1,
-                 lookahead_k: int = 0, lookahead_alpha: float = 0.5):
+                 lookahead_k: int = 0, lookahead_alpha: float = 0.5, agent_negatives: float = 0.0):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
@@ -129,6 +134,8 @@ class VideoGAN(L.LightningModule):
         if lookahead_k < 0 or not 0.0 < lookahead_alpha <= 1.0:
             raise VgtrajError(f"model.lookahead_k must be >= 0 and lookahead_alpha in (0, 1], got "
                               f"{lookahead_k} and {lookahead_alpha}")
+        if agent_negatives < 0:
+            raise VgtrajError(f"model.agent_negatives must be >= 0, got {agent_negatives}")
         if gen_frames < train_frames:
             raise VgtrajError(f"model.gen_frames ({gen_frames}) must be >= train_frames ({train_frames})")
         self.save_hyperparameters()
@@ -157,6 +164,9 @@ class VideoGAN(L.LightningModule):
         precision = str(self.trainer.precision) if self._trainer is not None else "32"
         if "16" in precision and "bf16" not in precision:
             raise VgtrajError(f"precision {precision} needs a grad scaler for R1; use bf16-mixed or 32-true")
+        if self.hparams.agent_negatives > 0 and not isinstance(self.raster.get("palette"), dict):
+            raise VgtrajError("model.agent_negatives needs the data's palette (clips written by `vgtraj rasterize`) "
+                              "to tell agents from the road")
         if self.hparams.lr_decay and self._trainer is not None and not (self.trainer.max_steps or 0) > 0:
             raise VgtrajError("model.lr_decay needs trainer.max_steps (the iteration at which the rates reach 0)")
 
@@ -238,16 +248,18 @@ class VideoGAN(L.LightningModule):
         if h.lr_decay:
             self._decay_lr(opt_g, opt_d, iteration)
 
+        negatives = self._agent_negatives(real) if h.agent_negatives > 0 else None
         # One G forward per iteration serves both steps (G's forward is ~15 % of an iteration on CPU):
         # D steps on the detached clips, then G steps through the same graph against the updated D.
         with self.toggled_optimizer(opt_d):
             for _ in range(h.d_steps - 1):
                 with torch.no_grad():
                     extra = self._fake(b, gen)[0]
-                self._d_step(extra, real, gen, opt_d)
+                self._d_step(extra, real, gen, opt_d, negatives)
         fake, z, whole = self._fake(b, gen)
         with self.toggled_optimizer(opt_d):
-            loss_d, logits_real, logits_fake = self._d_step(fake.detach(), real, gen, opt_d)
+            loss_d, logits_real, logits_fake, logits_negative = self._d_step(fake.detach(), real, gen, opt_d,
+                                                                             negatives)
             r1 = self._r1_step(real, gen, opt_d) if h.r1_gamma > 0 and iteration % h.r1_interval == 0 else None
 
         with self.toggled_optimizer(opt_g):
@@ -273,21 +285,46 @@ class VideoGAN(L.LightningModule):
                    "progress/kimg": self.nimg.float() / 1000.0, "progress/iteration": float(iteration + 1),
                    "progress/blur_sigma": self.blur_now()}
         metrics.update(dynamics)
+        if logits_negative is not None:  # D's score of the real batch with its agents painted out
+            metrics["scores/agents_erased"] = logits_negative.mean()
         if r1 is not None:
             metrics["loss/R1"] = r1
         self.log_dict(metrics, prog_bar=False, on_step=True, on_epoch=False)
         self.log("data/skipped_clips", float(self.skipped_clips), on_step=True, on_epoch=False,
                  reduce_fx="sum", sync_dist=True)
 
-    def _d_step(self, fake: torch.Tensor, real: torch.Tensor, gen: torch.Generator, opt_d):
-        """One logistic D step on (fake, real); returns the loss and both logits, detached."""
-        logits_fake = self.D(self._augment(fake, gen)).float()
-        logits_real = self.D(self._augment(real, gen)).float()
-        loss_d = F.softplus(logits_fake).mean() + F.softplus(-logits_real).mean()
+    def _d_step(self, fake: torch.Tensor, real: torch.Tensor, gen: torch.Generator, opt_d,
+                negatives: torch.Tensor | None = None):
+        """One D step on ``_d_loss``; returns the loss and the real, fake and negative logits, detached."""
+        loss_d, *logits = self._d_loss(fake, real, gen, negatives)
         opt_d.zero_grad(set_to_none=True)
         self.manual_backward(loss_d)
         self._step_d(opt_d)
-        return loss_d.detach(), logits_real.detach(), logits_fake.detach()
+        return loss_d.detach(), *(x.detach() if x is not None else None for x in logits)
+
+    def _d_loss(self, fake: torch.Tensor, real: torch.Tensor, gen: torch.Generator,
+                negatives: torch.Tensor | None = None):
+        """D's logistic loss on (fake, real), plus ``agent_negatives`` × the fake term on ``negatives``;
+        (loss, real logits, fake logits, negative logits or None)."""
+        logits_fake = self.D(self._augment(fake, gen)).float()
+        logits_real = self.D(self._augment(real, gen)).float()
+        loss_d = F.softplus(logits_fake).mean() + F.softplus(-logits_real).mean()
+        logits_negative = None
+        if negatives is not None:
+            logits_negative = self.D(self._augment(negatives, gen)).float()
+            loss_d = loss_d + self.hparams.agent_negatives * F.softplus(logits_negative).mean()
+        return loss_d, logits_real, logits_fake, logits_negative
+
+    def _agent_negatives(self, real: torch.Tensor) -> torch.Tensor | None:
+        """The windows of the real batch that show agents, with the agents painted out (None if none do)."""
+        from vgtraj.models.generator import uint8_to_videos, videos_to_uint8
+        from vgtraj.training.separability import erase_agents
+
+        clips = videos_to_uint8(real).permute(0, 2, 3, 4, 1).cpu().numpy()
+        erased, had = erase_agents(clips, self.raster["palette"])
+        if not had.any():
+            return None
+        return uint8_to_videos(erased[had]).to(real.device, real.dtype)
 
     def _r1_step(self, real: torch.Tensor, gen: torch.Generator, opt_d) -> torch.Tensor:
         """Lazy R1 through the augmentation, weighted by the interval; every D parameter takes part."""
