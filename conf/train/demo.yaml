@@ -7,6 +7,12 @@
 # the demo's SUMO clips, gamma 0.1 drew 0.18x the real agents per frame at 750 iterations, the slower
 # noise 0.28x, both 0.94x with the ego in 38 % of frames; these settings drew 0.74x in that run, and
 # 0.15-0.49x with other seeds or on another CPU: one run is not a measurement (docs/learning.md).
+# On top of that network: D also scores the real batch with its agents painted out as fakes
+# (model.agent_negatives 0.5; left alone D barely looks at agents, a third of real windows showing none) and
+# G's clips are clipped to the pixel range (generator.output_clamp). Over seeds 0/1/2 at 750 iterations
+# that drew 0.93x / 1.30x / 0.44x the real agents per frame against 0.38x / 0.49x / 0.15x without, with
+# lane share 0.185 / 0.072 / 0.170 against 0.16 / 0.24 / 0.22 (docs/learning.md). The agents are still
+# specks (median 1.4 m^2, real 7.6): eval/structure/agent_area_m2 says so.
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
 #   vgtraj train --config demo --data.shards runs/demo/shards
@@ -28,9 +34,10 @@ model:
   r1_interval: 16
   ema_half_life_kimg: 0.5
   ema_rampup_kimg: 0.05
+  agent_negatives: 0.5
   generator: {filters_per_channel: 16, w_dim: 128, min_period: [8, 16], max_period: [64, 128],
               frame_channels: [128, 128, 128, 128], rgb_gain: 1.0,
-              synthesis: batchnorm}
+              synthesis: batchnorm, output_clamp: true}
   discriminator: {rgb_channels: 128, square: false, mbstd_group: 4, epilogue_channels: 512, dense_channels: 512,
                   epilogue_layers: 2}
   augment: {color: false, translation: 0.0, cutout: 0.0, time_stretch: false}

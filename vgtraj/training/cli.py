@@ -227,7 +227,11 @@ def model_from_preset(path: str, args):
     if getattr(args, "clip_frames", None):  # keep the preset's generated-vs-trained margin
         margin = int(model.get("gen_frames", 160)) - model["train_frames"]
         model["train_frames"], model["gen_frames"] = args.clip_frames, args.clip_frames + max(0, margin)
-    model["raster"] = {"height": args.height, "width": args.width, "fps": args.fps}
+    from vgtraj.raster.config import DEFAULT_PALETTE
+
+    # the default palette too, so options that read it (model.agent_negatives) run here as in training
+    model["raster"] = {"height": args.height, "width": args.width, "fps": args.fps,
+                       "palette": {k: list(v) for k, v in DEFAULT_PALETTE.items()}}
     if args.width_mult is not None:
         model["width_mult"] = args.width_mult
     try:
