@@ -88,6 +88,22 @@ def test_erase_agents_paints_the_agents_with_the_road_under_them_and_nothing_els
     assert np.array_equal(erased[2], windows[2]) and erased.dtype == np.uint8
 
 
+def test_specks_shrink_every_agent_to_a_square_of_its_colour_at_its_centre():
+    """A 2x2 agent stays as it was; a 3x3 car becomes a 2x2 speck of its colour at its centre; everything
+    else is the erased road."""
+    windows = _street(1, agent=True)  # a 2x2 violet box moving down column 4-5
+    windows[:, :, 9:12, 0:3] = (40, 160, 160)  # a parked 3x3 teal car, centre (10, 1)
+    erased, _ = erase_agents(windows, PALETTE)
+    specks, had = erase_agents(windows, PALETTE, specks=2)
+    assert had.tolist() == [True]
+    for t in range(4):
+        violet = (slice(1 + t, 3 + t), slice(4, 6))
+        assert (specks[0, t][violet] == (90, 50, 170)).all()
+        assert (specks[0, t, 9:11, 0:2] == (40, 160, 160)).all()
+        changed = (specks[0, t] != erased[0, t]).any(-1)
+        assert changed.sum() == 8  # the two 2x2 squares, nothing else
+
+
 def test_agent_sensitivity_tells_a_d_that_rewards_agents_from_one_that_counts_them_against_a_clip():
     real = np.concatenate([_street(6, agent=True), _street(2, agent=False)])
     rewarding_d = _Saturation(1.0).train()

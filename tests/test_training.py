@@ -266,6 +266,11 @@ def test_agent_negatives_score_the_real_batch_with_its_agents_painted_out_as_fak
     near = [(left - torch.tensor(c, dtype=left.dtype)).abs().amax(-1) <= 30 for c in PALETTE.values()]
     assert torch.stack(near).any(0).all()  # every pixel is road, background, ego or a signal
     assert torch.equal(negatives, uint8_to_videos(erased[had]))
+    model.hparams.agent_negative_specks = 2  # then the same windows with their agents shrunk to specks as well
+    both = model._agent_negatives(real)
+    specks = erase_agents(windows[had], PALETTE, specks=2)[0]
+    assert torch.equal(both, torch.cat([negatives, uint8_to_videos(specks)]))
+    model.hparams.agent_negative_specks = 0
 
     fake = uint8_to_videos(windows[::-1].copy())
     with torch.no_grad():

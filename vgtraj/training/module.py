@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 
 import lightning as L
+import numpy as np
 import torch
 import torch.nn.functional as F
 import yaml
@@ -114,6 +115,9 @@ class VideoGAN(L.LightningModule):
             2021; 0 = off). Left alone, D barely looks at agents: a third of real windows show none, so an
             empty road looks real and G is never asked for agent boxes (docs/learning.md). This makes an
             agent-free window look less real than it is, a bias toward traffic set by the weight.
+        agent_negative_specks: with ``agent_negatives``, also the same windows with every agent shrunk to
+            a speck of this many pixels square (0 = off; ``erase_agents``), half of the negatives then: what
+            G draws for agents on CPU budgets, and never a real agent, so no bias.
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -124,7 +128,8 @@ class VideoGAN(L.LightningModule):
                  r1_interval: int = 16, ema_half_life_kimg: float = 37.0, ema_rampup_kimg: float | None = 200.0,
                  blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
                  mode_seeking: float = 0.0, mode_seeking_pool: int = 1, d_steps: int = 1,
-                 lookahead_k: int = 0, lookahead_alpha: float = 0.5, agent_negatives: float = 0.0):
+                 lookahead_k: int = 0, lookahead_alpha: float = 0.5, agent_negatives: float = 0.0,
+                 agent_negative_specks: int = 0):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
@@ -324,7 +329,12 @@ class VideoGAN(L.LightningModule):
         erased, had = erase_agents(clips, self.raster["palette"])
         if not had.any():
             return None
-        return uint8_to_videos(erased[had]).to(real.device, real.dtype)
+        if self.hparams.agent_negative_specks > 0:
+            specks = erase_agents(clips[had], self.raster["palette"], specks=self.hparams.agent_negative_specks)[0]
+            erased = np.concatenate([erased[had], specks])
+        else:
+            erased = erased[had]
+        return uint8_to_videos(erased).to(real.device, real.dtype)
 
     def _r1_step(self, real: torch.Tensor, gen: torch.Generator, opt_d) -> torch.Tensor:
         """Lazy R1 through the augmentation, weighted by the interval; every D parameter takes part."""

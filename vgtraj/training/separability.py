@@ -86,14 +86,16 @@ def real_windows(clips: list, frames: int, count: int, seed: int = 0) -> np.ndar
     return np.stack(out)
 
 
-def erase_agents(windows: np.ndarray, palette: dict, tol: int = 30) -> tuple[np.ndarray, np.ndarray]:
+def erase_agents(windows: np.ndarray, palette: dict, tol: int = 30, specks: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Real windows [N,T,H,W,3] uint8 with their agents painted out, and which windows had any.
 
     Real clips hold only palette colours (background, lanes, ego, signals) and the agents' own colours,
     which keep far from all of them (``vgtraj.raster.colors``). Every pixel further than ``tol`` from each
     palette colour is an agent's; it takes the colour of the nearest palette-coloured pixel of its frame
-    (the road or background it covered)."""
-    from scipy.ndimage import distance_transform_edt
+    (the road or background it covered). ``specks`` > 0 then paints every agent back as a ``specks`` ×
+    ``specks`` square of its own mean colour at its centre: the specks a generator draws for agents
+    before it draws cars (docs/learning.md), which no real agent looks like."""
+    from scipy import ndimage
 
     from vgtraj.metrics.structure import near_colour
 
@@ -105,10 +107,24 @@ def erase_agents(windows: np.ndarray, palette: dict, tol: int = 30) -> tuple[np.
         for t in np.flatnonzero(agent.any(axis=(1, 2))):
             if agent[t].all():
                 continue  # nothing to take a colour from
-            _, (rows, cols) = distance_transform_edt(agent[t], return_indices=True)
+            _, (rows, cols) = ndimage.distance_transform_edt(agent[t], return_indices=True)
             out[n, t] = window[t][rows, cols]
             had[n] = True
+            if specks > 0:
+                _paint_specks(out[n, t], window[t], agent[t], specks)
     return out, had
+
+
+def _paint_specks(frame: np.ndarray, original: np.ndarray, agent: np.ndarray, size: int) -> None:
+    """Each connected agent blob of ``original`` as a size×size square of its mean colour at its centre."""
+    from scipy import ndimage
+
+    labels, count = ndimage.label(agent)
+    h, w = agent.shape
+    for k, (r, c) in enumerate(ndimage.center_of_mass(agent, labels, range(1, count + 1)), 1):
+        top = min(max(int(np.floor(r - size / 2 + 0.5)), 0), max(h - size, 0))
+        left = min(max(int(np.floor(c - size / 2 + 0.5)), 0), max(w - size, 0))
+        frame[top:top + size, left:left + size] = np.rint(original[labels == k].mean(axis=0)).astype(np.uint8)
 
 
 @torch.no_grad()
