@@ -182,6 +182,14 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
             elif name == "diversity" and f"eval/structure/{name}" in curves:
                 ax.axhline(1.0, color=color, linestyle="--", linewidth=1)  # diversity is relative to real
         ax.set_title(title, fontsize=9)
+    if "eval/structure/agent_area_m2" in curves:  # cars or specks: a count alone cannot tell
+        twin = axes[2].twinx()
+        twin.plot(*curves["eval/structure/agent_area_m2"], ":s", color="#8c564b", label="agent area")
+        real = curves.get("eval/structure_real/agent_area_m2")
+        if real is not None and len(real[1]):
+            twin.axhline(real[1][-1], color="#8c564b", linestyle="--", linewidth=1)
+        twin.set_ylim(bottom=0)
+        twin.set_ylabel("median agent area (m²)", color="#8c564b")
     for ax in axes:
         ax.set_xlabel("iteration")
         if ax.get_legend_handles_labels()[0]:

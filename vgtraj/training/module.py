@@ -139,8 +139,9 @@ class VideoGAN(L.LightningModule):
         if lookahead_k < 0 or not 0.0 < lookahead_alpha <= 1.0:
             raise VgtrajError(f"model.lookahead_k must be >= 0 and lookahead_alpha in (0, 1], got "
                               f"{lookahead_k} and {lookahead_alpha}")
-        if agent_negatives < 0:
-            raise VgtrajError(f"model.agent_negatives must be >= 0, got {agent_negatives}")
+        if agent_negatives < 0 or agent_negative_specks < 0:
+            raise VgtrajError(f"model.agent_negatives and agent_negative_specks must be >= 0, got {agent_negatives} "
+                              f"and {agent_negative_specks}")
         if gen_frames < train_frames:
             raise VgtrajError(f"model.gen_frames ({gen_frames}) must be >= train_frames ({train_frames})")
         self.save_hyperparameters()
