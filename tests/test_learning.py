@@ -76,6 +76,17 @@ def test_capacity_check_passes_for_the_demo_preset(capsys):
     assert result["height"] == 32 and result["width"] == 18
 
 
+def test_capacity_check_repeats_its_number_and_the_seed_sets_the_start(capsys):
+    """The same command fits the same G from the same weights; another --seed starts another G."""
+    def ratio(seed):
+        assert main(["bench", "capacity", "--config", "demo", "--raster", "cpu", "--frames", "8", "--steps", "15",
+                     "--seed", str(seed), "--json"]) == 0
+        return json.loads(capsys.readouterr().out)["loss"]
+
+    first = ratio(0)
+    assert ratio(0) == first and ratio(1) != first
+
+
 def test_probe_verdict_needs_every_structure_and_no_collapse():
     real = {"ego_present": 1.0, "lane_share": 0.22, "background_share": 0.65, "agents_per_frame": 2.0,
             "diversity": 1.0, "temporal_change": 0.007}

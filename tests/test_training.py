@@ -241,13 +241,14 @@ def test_lookahead_pulls_G_and_D_back_to_slow_weights_every_k_iterations_and_res
                                                                                 "--model.lookahead_alpha", "0"]))
 
 
-def test_agent_negatives_score_the_real_batch_with_its_agents_painted_out_as_fakes(run, tmp_path):
+def test_agent_negatives_score_the_real_batch_with_its_agents_painted_out_as_fakes(run, tmp_path, caplog):
     """model.agent_negatives 0.5: the negatives are the batch's windows that show an agent, with no agent
     pixel left; D's loss gains exactly 0.5 x the fake term on them; a run with it trains to a different D
     and logs D's score of them. Without the data's palette the option is refused."""
     from test_training_fixtures import PALETTE
 
     from vgtraj.models.generator import uint8_to_videos
+    from vgtraj.training.datamodule import ShardDataModule
     from vgtraj.training.module import VideoGAN
     from vgtraj.training.separability import erase_agents
 
@@ -258,7 +259,7 @@ def test_agent_negatives_score_the_real_batch_with_its_agents_painted_out_as_fak
     clips = [c.frames[:8] for c in iter_clips(run.parent / "shards") if c.num_frames >= 8][:4]
     windows = np.stack([*clips, np.full_like(clips[0], 255)])  # the last: a white window, no agent
     real = uint8_to_videos(windows)
-    negatives = model._agent_negatives(real)
+    negatives = model._agent_negatives({"video": real})
     erased, had = erase_agents(windows, PALETTE)
     assert had.sum() >= 2 and not had[-1]  # the white window has no agent to erase
     assert negatives.shape[0] == had.sum()
@@ -267,9 +268,16 @@ def test_agent_negatives_score_the_real_batch_with_its_agents_painted_out_as_fak
     assert torch.stack(near).any(0).all()  # every pixel is road, background, ego or a signal
     assert torch.equal(negatives, uint8_to_videos(erased[had]))
     model.hparams.agent_negative_specks = 2  # then the same windows with their agents shrunk to specks as well
-    both = model._agent_negatives(real)
+    both = model._agent_negatives({"video": real})
     specks = erase_agents(windows[had], PALETTE, specks=2)[0]
     assert torch.equal(both, torch.cat([negatives, uint8_to_videos(specks)]))
+    assert model._agent_negatives({"video": real[-1:]}) is None  # nothing to erase, no negatives
+    # `vgtraj train`'s data workers make the same negatives beside the step (batch["negatives"])
+    data = ShardDataModule(run.parent / "shards", clip_frames=8, batch_size=4, num_workers=0,
+                           agent_negatives=True, agent_specks=2)
+    batch = data.on_after_batch_transfer(data.on_before_batch_transfer(next(iter(data.train_dataloader())), 0), 0)
+    assert "erased" not in batch and batch["negatives"].shape[0] > 0
+    assert torch.equal(batch["negatives"], model._agent_negatives({"video": batch["video"]}))
     model.hparams.agent_negative_specks = 0
 
     fake = uint8_to_videos(windows[::-1].copy())
@@ -282,7 +290,9 @@ def test_agent_negatives_score_the_real_batch_with_its_agents_painted_out_as_fak
     assert torch.allclose(with_negatives - plain, 0.5 * extra)
 
     root = tmp_path / "negatives"
-    run_train(tiny_train_args(run.parent / "shards", root, max_steps=2, extra=["--model.agent_negatives", "0.5"]))
+    with caplog.at_level("INFO", logger="vgtraj.training.datamodule"):
+        run_train(tiny_train_args(run.parent / "shards", root, max_steps=2, extra=["--model.agent_negatives", "0.5"]))
+    assert "the data workers paint the agents out" in caplog.text  # `vgtraj train` hands the option to the data
     base, nda = (weights(load_checkpoint(r / "checkpoints" / "iter-0000002.ckpt"), "D.") for r in (run, root))
     assert any(not torch.equal(base[k], nda[k]) for k in base)
     rows = csv.DictReader(open(root / "metrics.csv"))

@@ -63,4 +63,9 @@ def test_bench_train_reports_clips_per_second(capsys):
     assert main(["bench", "train", "--config", str(preset), "--height", "24", "--width", "16", "--steps", "2",
                  "--warmup", "1", "--device", "cpu"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert out["clips_per_s"] > 0 and out["iterations_timed"] == 2 and out["frames"] == 16
+    assert out["clips_per_s"] > 0 and out["iterations_timed"] == 2 and out["frames"] == 16 and out["negatives_per_batch"] == 0
+    # the demo's agent negatives are timed too: D also scores erased copies of two in three windows
+    assert main(["bench", "train", "--config", "demo", "--height", "24", "--width", "16", "--steps", "2",
+                 "--warmup", "1", "--device", "cpu", "--batch", "6"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["negatives_per_batch"] == 4 and out["batch"] == 6

@@ -57,7 +57,7 @@ def register(commands, bench) -> None:
     bcap.add_argument("--raster", default="paper", help="raster preset of the toy traffic clips (without --shards)")
     bcap.add_argument("--frames", type=int, default=None, help="frames per clip (default: the preset's data.clip_frames)")
     bcap.add_argument("--lr", type=float, default=None, help="Adam lr (default: the preset's model.lr_g)")
-    bcap.add_argument("--seed", type=int, default=0, help="noise and toy-scene seed")
+    bcap.add_argument("--seed", type=int, default=0, help="initial weights, noise and toy-scene seed")
     bcap.add_argument("--curve", type=int, default=0, help="also report the loss ratio every N steps")
     bcap.add_argument("--width-mult", type=float, default=None, help="override the preset's model.width_mult")
     bcap.add_argument("--json", action="store_true", help="(output is always JSON; accepted for symmetry)")
@@ -154,6 +154,9 @@ def run_train(argv: list[str]) -> int:
         def add_arguments_to_parser(self, parser):
             parser.link_arguments("data.raster", "model.raster", apply_on="instantiate")
             parser.link_arguments("data.clip_frames", "model.train_frames")
+            # the data workers make the agent negatives (ShardDataModule), so the step does not wait for them
+            parser.link_arguments("model.agent_negatives", "data.agent_negatives", compute_fn=lambda w: w > 0)
+            parser.link_arguments("model.agent_negative_specks", "data.agent_specks")
             parser.add_argument("--ckpt_path", type=str | None, default=None,
                                 help="resume: G, D, G_ema, optimisers, counters and data position")
             parser.add_argument("--run.checkpoint_every", type=int, default=1000, help="iterations between kept checkpoints")
@@ -268,11 +271,19 @@ def _bench_train(args) -> int:
     batch = args.batch or int((cfg.get("data") or {}).get("batch_size", 2))
     shape = (3, model.hparams.train_frames, args.height, args.width)
 
+    # with agent negatives, D also scores erased copies of the windows that show agents: two in three
+    # of the demo's, and twice that many with specks (what the data workers would hand the step)
+    negatives = (batch * 2 // 3) * (2 if model.hparams.agent_negative_specks else 1) \
+        if model.hparams.agent_negatives > 0 else 0
+
     class RandomClips(IterableDataset):  # throughput only: content does not change the cost
         def __iter__(self):
             g = torch.Generator().manual_seed(0)
             while True:
-                yield {"video": torch.rand(shape, generator=g) * 2 - 1}
+                out = {"video": torch.rand((batch, *shape), generator=g) * 2 - 1}
+                if negatives:
+                    out["negatives"] = torch.rand((negatives, *shape), generator=g) * 2 - 1
+                yield out
 
     class Timer(L.Callback):
         def __init__(self):
@@ -291,7 +302,7 @@ def _bench_train(args) -> int:
                         max_steps=args.warmup + args.steps, logger=False, enable_checkpointing=False,
                         enable_progress_bar=False, enable_model_summary=False, callbacks=[timer],
                         default_root_dir=os.environ.get("TMPDIR", "/tmp"))
-    trainer.fit(model, train_dataloaders=DataLoader(RandomClips(), batch_size=batch))
+    trainer.fit(model, train_dataloaders=DataLoader(RandomClips(), batch_size=None))
     stamps = timer.stamps[max(0, args.warmup - 1):]  # each timed iteration ends one interval
     per_step = [b - a for a, b in zip(stamps, stamps[1:])]
     if not per_step:
@@ -302,7 +313,8 @@ def _bench_train(args) -> int:
               "batch": batch, "frames": shape[1], "height": args.height, "width": args.width,
               "device": str(device), "precision": precision, "iterations_timed": timed,
               "params_G": sum(p.numel() for p in model.G.parameters()),
-              "params_D": sum(p.numel() for p in model.D.parameters()), "source": args.config}
+              "params_D": sum(p.numel() for p in model.D.parameters()), "negatives_per_batch": negatives,
+              "source": args.config}
     print(json.dumps(result, sort_keys=True))
     return 0
 
@@ -339,6 +351,9 @@ def _bench_capacity(args) -> int:
     frames = args.frames or int((cfg.get("data") or {}).get("clip_frames", 16))
     clips, fps = _capacity_clips(args, frames)
     args.height, args.width, args.fps, args.clip_frames = clips.shape[2], clips.shape[3], fps, frames
+    import torch
+
+    torch.manual_seed(args.seed)  # G's initial weights: the same command fits the same G
     model, _ = model_from_preset(path, args)
     h = model.hparams
     result = fit_clips(model.G, clips, steps=args.steps, lr=args.lr or h.lr_g, seed=args.seed,

@@ -10,6 +10,11 @@ iteration, without decoding them) and continues with the same crops it would hav
 The stream is endless; training length is ``trainer.max_steps``. Clips shorter than the training
 window (and unreadable clips) are skipped and counted; the count travels with each batch
 (``batch["skipped"]``) so the module can log it across worker processes and ranks.
+
+With ``agent_negatives`` the workers also paint the agents out of every window
+(``vgtraj.training.separability.erase_window``) and the batch carries the erased copies of the windows
+that had agents, ``batch["negatives"]``: made beside the training step, not in it, and compacted on the
+host, so the step never waits for the device to say how many there are.
 """
 
 from __future__ import annotations
@@ -56,7 +61,8 @@ class ClipStream(IterableDataset):
 
     def __init__(self, shards: list[str], clip_frames: int, raster: dict, batch_size: int, seed: int = 0,
                  shuffle_buffer: int = 64, resampled: bool = False, skip_batches: int = 0,
-                 rank: int | None = None, world_size: int | None = None):
+                 rank: int | None = None, world_size: int | None = None, agent_negatives: bool = False,
+                 agent_specks: int = 0):
         super().__init__()
         # Rank and world size are captured in the training process: DataLoader workers may not see the
         # process group. None = ask WebDataset (env RANK/WORLD_SIZE or torch.distributed).
@@ -64,6 +70,7 @@ class ClipStream(IterableDataset):
         self.shards, self.clip_frames, self.raster = shards, clip_frames, raster
         self.batch_size, self.seed, self.shuffle_buffer = batch_size, seed, shuffle_buffer
         self.resampled, self.skip_batches = resampled, skip_batches
+        self.agent_negatives, self.agent_specks = agent_negatives, agent_specks
 
     def _passes(self, rank: int, worker: int, num_workers: int) -> Iterator[list[str]]:
         """Shard lists for this rank/worker, one per pass, reshuffled per pass with a seeded RNG."""
@@ -135,8 +142,21 @@ class ClipStream(IterableDataset):
             start = int(rng.integers(0, clip.num_frames - self.clip_frames + 1))
             window = clip.frames[start:start + self.clip_frames]  # [T,H,W,3]
             video = torch.from_numpy(np.ascontiguousarray(window)).permute(3, 0, 1, 2)  # [3,T,H,W]
-            yield {"video": video, "skipped": skipped, "key": clip.key}
+            out = {"video": video, "skipped": skipped, "key": clip.key}
+            if self.agent_negatives:
+                out.update(self._erased(window))
+            yield out
             skipped = 0
+
+    def _erased(self, window: np.ndarray) -> dict:
+        """The window with its agents painted out (and shrunk to specks), [3,T,H,W] uint8, and whether it had any."""
+        from vgtraj.training.separability import erase_window
+
+        erased, specked, had = erase_window(window, self.raster["palette"], specks=self.agent_specks)
+        out = {"erased": torch.from_numpy(erased).permute(3, 0, 1, 2), "has_agents": had}
+        if specked is not None:
+            out["specked"] = torch.from_numpy(specked).permute(3, 0, 1, 2)
+        return out
 
     def _long_enough(self, sample: dict) -> bool:
         try:
@@ -156,13 +176,20 @@ class ShardDataModule(L.LightningDataModule):
         shuffle_buffer: samples held by the seeded shuffle buffer.
         resampled: draw shards with replacement (never runs dry on uneven shards; ranks may overlap).
         seed: data order seed (independent of the model seed).
+        agent_negatives, agent_specks: make ``batch["negatives"]`` (module docstring); `vgtraj train` sets
+            them from ``model.agent_negatives`` > 0 and ``model.agent_negative_specks``.
     """
 
     def __init__(self, shards: str | list[str] = "runs/demo/shards", clip_frames: int = 128, batch_size: int = 2,
-                 num_workers: int = 2, shuffle_buffer: int = 64, resampled: bool = False, seed: int = 0):
+                 num_workers: int = 2, shuffle_buffer: int = 64, resampled: bool = False, seed: int = 0,
+                 agent_negatives: bool = False, agent_specks: int = 0):
         super().__init__()
         self.shard_paths = expand_shards(shards)
         self.raster = read_raster_meta(self.shard_paths)
+        if agent_negatives and not isinstance(self.raster.get("palette"), dict):
+            raise VgtrajError("model.agent_negatives needs the data's palette (clips written by `vgtraj rasterize`) "
+                              f"to tell agents from the road; {self.shard_paths[0]} has none")
+        self.agent_negatives, self.agent_specks = agent_negatives, agent_specks
         self.clip_frames, self.batch_size, self.num_workers = clip_frames, batch_size, num_workers
         self.shuffle_buffer, self.resampled, self.seed = shuffle_buffer, resampled, seed
         self._resume_batches = 0
@@ -171,9 +198,13 @@ class ShardDataModule(L.LightningDataModule):
         rank, world = (self.trainer.global_rank, self.trainer.world_size) if self.trainer is not None else (None, None)
         stream = ClipStream(self.shard_paths, self.clip_frames, self.raster, self.batch_size, self.seed,
                             self.shuffle_buffer, self.resampled, skip_batches=self._resume_batches,
-                            rank=rank, world_size=world)
+                            rank=rank, world_size=world, agent_negatives=self.agent_negatives,
+                            agent_specks=self.agent_specks)
         if self._resume_batches:
             log.info("resuming data stream: skipping %d batches per rank", self._resume_batches)
+        if self.agent_negatives:
+            log.info("agent negatives: the data workers paint the agents out of each window (specks: %d)",
+                     self.agent_specks)
         world = world or 1
         workers = self.num_workers
         if not self.resampled and 0 < len(self.shard_paths) // world < workers:
@@ -183,9 +214,19 @@ class ShardDataModule(L.LightningDataModule):
         return DataLoader(stream, batch_size=self.batch_size, num_workers=workers,
                           persistent_workers=workers > 0, pin_memory=torch.cuda.is_available())
 
+    def on_before_batch_transfer(self, batch, dataloader_idx: int):
+        """The erased windows of the windows that had agents, plain then specks, as ``negatives`` (on the host)."""
+        if "erased" in batch:
+            had = torch.as_tensor(batch.pop("has_agents"), dtype=torch.bool)
+            parts = [batch.pop("erased")[had], *([batch.pop("specked")[had]] if "specked" in batch else [])]
+            batch["negatives"] = torch.cat(parts)
+        return batch
+
     def on_after_batch_transfer(self, batch, dataloader_idx: int):
         """uint8 travels to the device (4x less traffic); scale to [-1, 1] there."""
-        batch["video"] = batch["video"].float().div_(127.5).sub_(1.0)
+        for key in ("video", "negatives"):
+            if key in batch:
+                batch[key] = batch[key].float().div_(127.5).sub_(1.0)
         return batch
 
     def state_dict(self) -> dict:

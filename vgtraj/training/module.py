@@ -111,12 +111,14 @@ class VideoGAN(L.LightningModule):
             ``lookahead_k`` iterations G's and D's weights are pulled back to slow copies moved
             ``lookahead_alpha`` of the way to them (0 = off).
         agent_negatives: weight of a third term in D's loss, the real windows of the batch with their
-            agents painted out (``erase_agents``) scored as fakes (negative data augmentation, Sinha et al.
+            agents painted out (``erase_window``) scored as fakes (negative data augmentation, Sinha et al.
             2021; 0 = off). Left alone, D barely looks at agents: a third of real windows show none, so an
             empty road looks real and G is never asked for agent boxes (docs/learning.md). This makes an
-            agent-free window look less real than it is, a bias toward traffic set by the weight.
+            agent-free window look less real than it is, a bias toward traffic set by the weight. `vgtraj
+            train` has the data workers make them (``batch["negatives"]``, ``ShardDataModule``); a batch
+            without them gets them made here, on the host.
         agent_negative_specks: with ``agent_negatives``, also the same windows with every agent shrunk to
-            a speck of this many pixels square (0 = off; ``erase_agents``), half of the negatives then: what
+            a speck of this many pixels square (0 = off; ``erase_window``), half of the negatives then: what
             G draws for agents on CPU budgets, and never a real agent, so no bias.
         seed: randomness of noise, crops and augmentation.
     """
@@ -254,7 +256,7 @@ class VideoGAN(L.LightningModule):
         if h.lr_decay:
             self._decay_lr(opt_g, opt_d, iteration)
 
-        negatives = self._agent_negatives(real) if h.agent_negatives > 0 else None
+        negatives = self._agent_negatives(batch) if h.agent_negatives > 0 else None
         # One G forward per iteration serves both steps (G's forward is ~15 % of an iteration on CPU):
         # D steps on the detached clips, then G steps through the same graph against the updated D.
         with self.toggled_optimizer(opt_d):
@@ -321,21 +323,30 @@ class VideoGAN(L.LightningModule):
             loss_d = loss_d + self.hparams.agent_negatives * F.softplus(logits_negative).mean()
         return loss_d, logits_real, logits_fake, logits_negative
 
-    def _agent_negatives(self, real: torch.Tensor) -> torch.Tensor | None:
-        """The windows of the real batch that show agents, with the agents painted out (None if none do)."""
-        from vgtraj.models.generator import uint8_to_videos, videos_to_uint8
-        from vgtraj.training.separability import erase_agents
+    def _agent_negatives(self, batch: dict) -> torch.Tensor | None:
+        """The windows of the real batch that show agents, with the agents painted out, then (with
+        ``agent_negative_specks``) the same shrunk to specks; None if no window shows an agent. From the
+        batch when the data workers made them (``ShardDataModule``), else made here, on the host."""
+        negatives = batch.get("negatives")
+        if negatives is None:
+            negatives = self._erase_here(batch["video"])
+        return negatives if negatives.shape[0] else None
 
-        clips = videos_to_uint8(real).permute(0, 2, 3, 4, 1).cpu().numpy()
-        erased, had = erase_agents(clips, self.raster["palette"])
-        if not had.any():
-            return None
-        if self.hparams.agent_negative_specks > 0:
-            specks = erase_agents(clips[had], self.raster["palette"], specks=self.hparams.agent_negative_specks)[0]
-            erased = np.concatenate([erased[had], specks])
-        else:
-            erased = erased[had]
-        return uint8_to_videos(erased).to(real.device, real.dtype)
+    def _erase_here(self, real: torch.Tensor) -> torch.Tensor:
+        """``batch["negatives"]`` for a batch that does not carry them (a copy to the host and back)."""
+        from vgtraj.models.generator import uint8_to_videos, videos_to_uint8
+        from vgtraj.training.separability import erase_window
+
+        specks = self.hparams.agent_negative_specks
+        plain, specked = [], []
+        for window in videos_to_uint8(real).permute(0, 2, 3, 4, 1).cpu().numpy():
+            erased, small, had = erase_window(window, self.raster["palette"], specks=specks)
+            if had:
+                plain.append(erased)
+                specked += [small] if specks > 0 else []
+        shape = (0, *real.shape[2:], real.shape[1])
+        return uint8_to_videos(np.stack(plain + specked) if plain else np.zeros(shape, np.uint8)).to(real.device,
+                                                                                                      real.dtype)
 
     def _r1_step(self, real: torch.Tensor, gen: torch.Generator, opt_d) -> torch.Tensor:
         """Lazy R1 through the augmentation, weighted by the interval; every D parameter takes part."""

@@ -87,32 +87,45 @@ def real_windows(clips: list, frames: int, count: int, seed: int = 0) -> np.ndar
 
 
 def erase_agents(windows: np.ndarray, palette: dict, tol: int = 30, specks: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Real windows [N,T,H,W,3] uint8 with their agents painted out, and which windows had any.
+    """Real windows [N,T,H,W,3] uint8 with their agents painted out (``specks`` > 0: shrunk to specks), and
+    which windows had any; one window at a time (``erase_window``), so memory stays bounded at any size."""
+    out = np.empty_like(windows)
+    had = np.zeros(len(windows), bool)
+    for n, window in enumerate(windows):
+        erased, specked, had[n] = erase_window(window, palette, tol, specks)
+        out[n] = specked if specks > 0 else erased
+    return out, had
+
+
+def erase_window(window: np.ndarray, palette: dict, tol: int = 30,
+                 specks: int = 0) -> tuple[np.ndarray, np.ndarray | None, bool]:
+    """A real window [T,H,W,3] uint8 with its agents painted out, the same with every agent shrunk to a
+    speck (None when ``specks`` is 0), and whether it had any agent.
 
     Real clips hold only palette colours (background, lanes, ego, signals) and the agents' own colours,
     which keep far from all of them (``vgtraj.raster.colors``). Every pixel further than ``tol`` from each
     palette colour is an agent's; it takes the colour of the nearest palette-coloured pixel of its frame
-    (the road or background it covered). ``specks`` > 0 then paints every agent back as a ``specks`` ×
-    ``specks`` square of its own mean colour at its centre: the specks a generator draws for agents
-    before it draws cars (docs/learning.md), which no real agent looks like."""
+    (the road or background it covered). ``specks`` > 0 paints every agent back, in a copy, as a
+    ``specks`` × ``specks`` square of its own mean colour at its centre: the specks a generator draws for
+    agents before it draws cars (docs/learning.md), which no real agent looks like."""
     from scipy import ndimage
 
     from vgtraj.metrics.structure import near_colour
 
-    colours = np.asarray(list(palette.values()), np.int16)
-    out = windows.copy()
-    had = np.zeros(len(windows), bool)
-    for n, window in enumerate(windows):  # one window at a time: bounded memory at any raster size
-        agent = ~np.logical_or.reduce([near_colour(window, c, tol) for c in colours])
-        for t in np.flatnonzero(agent.any(axis=(1, 2))):
-            if agent[t].all():
-                continue  # nothing to take a colour from
-            _, (rows, cols) = ndimage.distance_transform_edt(agent[t], return_indices=True)
-            out[n, t] = window[t][rows, cols]
-            had[n] = True
-            if specks > 0:
-                _paint_specks(out[n, t], window[t], agent[t], specks)
-    return out, had
+    agent = ~np.logical_or.reduce([near_colour(window, np.asarray(c, np.int16), tol) for c in palette.values()])
+    erased = window.copy()
+    specked = window.copy() if specks > 0 else None
+    had = False
+    for t in np.flatnonzero(agent.any(axis=(1, 2))):
+        if agent[t].all():
+            continue  # nothing to take a colour from
+        _, (rows, cols) = ndimage.distance_transform_edt(agent[t], return_indices=True)
+        erased[t] = window[t][rows, cols]
+        had = True
+        if specked is not None:
+            specked[t] = erased[t]
+            _paint_specks(specked[t], window[t], agent[t], specks)
+    return erased, specked, had
 
 
 def _paint_specks(frame: np.ndarray, original: np.ndarray, agent: np.ndarray, size: int) -> None:
