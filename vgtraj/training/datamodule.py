@@ -186,9 +186,10 @@ class ShardDataModule(L.LightningDataModule):
         super().__init__()
         self.shard_paths = expand_shards(shards)
         self.raster = read_raster_meta(self.shard_paths)
-        if agent_negatives and not isinstance(self.raster.get("palette"), dict):
-            raise VgtrajError("model.agent_negatives needs the data's palette (clips written by `vgtraj rasterize`) "
-                              f"to tell agents from the road; {self.shard_paths[0]} has none")
+        if agent_negatives:
+            from vgtraj.training.separability import require_palette
+
+            require_palette(self.raster, self.shard_paths[0])
         self.agent_negatives, self.agent_specks = agent_negatives, agent_specks
         self.clip_frames, self.batch_size, self.num_workers = clip_frames, batch_size, num_workers
         self.shuffle_buffer, self.resampled, self.seed = shuffle_buffer, resampled, seed

@@ -172,9 +172,10 @@ class VideoGAN(L.LightningModule):
         precision = str(self.trainer.precision) if self._trainer is not None else "32"
         if "16" in precision and "bf16" not in precision:
             raise VgtrajError(f"precision {precision} needs a grad scaler for R1; use bf16-mixed or 32-true")
-        if self.hparams.agent_negatives > 0 and not isinstance(self.raster.get("palette"), dict):
-            raise VgtrajError("model.agent_negatives needs the data's palette (clips written by `vgtraj rasterize`) "
-                              "to tell agents from the road")
+        if self.hparams.agent_negatives > 0:
+            from vgtraj.training.separability import require_palette
+
+            require_palette(self.raster, "the model's raster (data.raster)")
         if self.hparams.lr_decay and self._trainer is not None and not (self.trainer.max_steps or 0) > 0:
             raise VgtrajError("model.lr_decay needs trainer.max_steps (the iteration at which the rates reach 0)")
 

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from vgtraj.errors import VgtrajError
 from vgtraj.models.generator import uint8_to_videos
 
 
@@ -84,6 +85,13 @@ def real_windows(clips: list, frames: int, count: int, seed: int = 0) -> np.ndar
             start = int(rng.integers(0, len(clips[i]) - frames + 1))
             out.append(clips[i][start:start + frames])
     return np.stack(out)
+
+
+def require_palette(raster: dict, where: str) -> None:
+    """Agent negatives tell agents from the road by the data's palette: refuse data without one."""
+    if not isinstance(raster.get("palette"), dict):
+        raise VgtrajError(f"model.agent_negatives needs the data's palette (clips written by `vgtraj rasterize`) "
+                          f"to tell agents from the road; {where} has none")
 
 
 def erase_agents(windows: np.ndarray, palette: dict, tol: int = 30, specks: int = 0) -> tuple[np.ndarray, np.ndarray]:
