@@ -69,6 +69,23 @@ def test_specks_count_as_agents_but_read_far_smaller_than_cars(real):
     assert structural_stats(np.full_like(arr, 255), meta)["agent_area_m2"] is None
 
 
+def test_soft_agents_keep_their_patch_size_and_show_their_colour_spread(real):
+    """Blurred agents are car-sized patches of varying colour that the detector splits or rejects: the
+    patch measures keep their size and show the spread, which the agents' own area cannot."""
+    import cv2
+
+    arr, meta, stats = real
+    assert stats["agent_patch_color_std"] < 1  # every real agent is one flat colour
+    assert abs(stats["agent_patch_m2"] - stats["agent_area_m2"]) < 0.1 * stats["agent_area_m2"]
+    soft = np.stack([[cv2.GaussianBlur(frame, (0, 0), 1.5) for frame in clip] for clip in arr])
+    read = structural_stats(soft, meta)
+    assert read["agent_patch_color_std"] > 10
+    assert abs(read["agent_patch_m2"] - stats["agent_patch_m2"]) < 0.15 * stats["agent_patch_m2"]
+    assert read["unknown_per_frame"] > 1 > stats["unknown_per_frame"]
+    blank = structural_stats(np.full_like(arr, 255), meta)
+    assert blank["agent_patch_m2"] is None and blank["agent_patch_color_std"] is None
+
+
 def test_ego_must_have_the_size_of_a_car(real):
     arr, meta, _ = real
     big = arr.copy()

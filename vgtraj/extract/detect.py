@@ -160,6 +160,35 @@ def _classify(rgb: np.ndarray, sig_hsv: np.ndarray, config: DetectConfig) -> np.
     return cls.reshape(rgb.shape[:-1])
 
 
+def agent_colour_patches(frames, meta: dict | None = None, config: DetectConfig | None = None,
+                         where: str = "<clip>") -> tuple[np.ndarray, np.ndarray]:
+    """(pixel count, RGB standard deviation) of every connected patch of agent-coloured pixels (8-connected,
+    frame by frame, at least ``min_blob_px``), before the opening and the colour split of ``detect_clip``.
+
+    A real agent is one such patch of one flat colour (spread 0). A soft smudge of the agent band is a patch
+    of the same size whose colour varies; ``detect_clip`` splits it by colour into specks, so its agents
+    alone cannot say whether a generator paints nothing there or a car-sized blob that is not yet flat."""
+    config = config or DetectConfig()
+    frames = check_frames(frames, where)
+    t, h, w, _ = frames.shape
+    tall = np.full((t, h + 1, w, 3), 255, np.uint8)  # a white row between frames keeps patches apart
+    tall[:, :h] = frames
+    tall = tall.reshape(t * (h + 1), w, 3)
+    mask = (_classify(tall, _palette_hsv(palette_of(meta or {}, config)), config) == C_AGENT).view(np.uint8)
+    n, labels = cv2.connectedComponents(mask, connectivity=8)
+    idx = np.flatnonzero(mask)
+    lab = labels.ravel()[idx]
+    count = np.bincount(lab, minlength=n).astype(np.float64)
+    pix = tall.reshape(-1, 3)[idx].astype(np.float64)
+    spread = np.zeros(n)
+    for k in range(3):
+        mean = np.bincount(lab, pix[:, k], minlength=n) / np.maximum(count, 1)
+        spread += np.bincount(lab, pix[:, k] ** 2, minlength=n) / np.maximum(count, 1) - mean ** 2
+    keep = np.flatnonzero(count >= config.min_blob_px)
+    keep = keep[keep > 0]
+    return count[keep].astype(np.int64), np.sqrt(np.maximum(spread[keep] / 3, 0.0))
+
+
 def _open(mask: np.ndarray, px: int) -> np.ndarray:
     """Opening with a px-square kernel; anchors chosen so even kernels do not shift the mask.
 

@@ -11,6 +11,11 @@ Measures (the palette is the clip meta's, else the paper's):
 * ``agent_area_m2``: the median area of those blobs (None without any). A count alone can be met by
   specks: at the demo's iteration 750 G's "agents" had a median of 1.4 m² (4 pixels) where the real
   clips' have 7.6 m², most of them cut by the frame's edge (docs/learning.md).
+* ``agent_patch_m2``, ``agent_patch_color_std``: the median area and RGB standard deviation (0..255) of
+  the connected patches of agent-coloured pixels, before the detector's opening and colour split
+  (``detect.agent_colour_patches``). A real agent is one patch of one flat colour (spread 0). At the demo's
+  iteration 750, G's patches had a real car's size but a median spread of 31, so the detector split them
+  into specks: these two say whether a run's agents are missing, small, or car-sized but soft.
 * ``ego_present``: share of frames with the ego: a dark blob at the image centre (detector category
   ``ego``) whose area lies in ``ego_area_m2`` and whose rectangularity is at least ``ego_min_rect``.
 * ``lane_share``: share of pixels within ``lane_tol`` (per channel, 0..255) of the lane grey.
@@ -34,7 +39,7 @@ import numpy as np
 
 from vgtraj.errors import InputError
 
-KEYS = ("clips", "frames", "agents_per_frame", "agent_area_m2", "ego_present", "lane_share", "background_share", "lights_per_frame",
+KEYS = ("clips", "frames", "agents_per_frame", "agent_area_m2", "agent_patch_m2", "agent_patch_color_std", "ego_present", "lane_share", "background_share", "lights_per_frame",
         "unknown_per_frame", "pairwise_l1", "temporal_l1", "temporal_change", "diversity")
 
 
@@ -54,6 +59,7 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
     ``reference``: the result of this function on the real clips; gives ``diversity`` (else None).
     Returns a dict with the keys of ``KEYS`` (floats; counts as ints).
     """
+    from vgtraj.extract import detect
     from vgtraj.extract.detect import AGENT, EGO, LIGHT, UNKNOWN, DetectConfig, detect_clip, palette_of
 
     cfg = config or StructureConfig()
@@ -67,7 +73,7 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
     ppm = float(meta.get("ppm", det_cfg.default_ppm))
     px_area = 1.0 / (float(meta.get("ppm_along", ppm)) * float(meta.get("ppm_across", ppm)))
     counts = {AGENT: 0, LIGHT: 0, UNKNOWN: 0}
-    agent_areas = []
+    agent_areas, patch_px, patch_std = [], [], []
     ego_frames = 0
     for i in range(n):
         det = detect_clip(clips[i], meta, det_cfg, where=f"clip {i}")
@@ -78,6 +84,9 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
         ego = (cat == EGO) & (det["area"] >= cfg.ego_area_m2[0]) & (det["area"] <= cfg.ego_area_m2[1]) & (
             det["rectangularity"] >= cfg.ego_min_rect) & (det["area"] >= 4 * px_area)
         ego_frames += np.unique(det["frame"][ego]).size
+        px, spread = detect.agent_colour_patches(clips[i], meta, det_cfg, where=f"clip {i}")
+        patch_px.append(px)
+        patch_std.append(spread)
     frames = n * t
     lane = np.asarray(pal["lane"], np.int16)
     near = near_colour(clips, lane, cfg.lane_tol)
@@ -91,6 +100,8 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
         "clips": n, "frames": frames,
         "agents_per_frame": counts[AGENT] / frames, "ego_present": ego_frames / frames,
         "agent_area_m2": float(np.median(np.concatenate(agent_areas))) if counts[AGENT] else None,
+        "agent_patch_m2": float(np.median(np.concatenate(patch_px))) * px_area if any(map(len, patch_px)) else None,
+        "agent_patch_color_std": float(np.median(np.concatenate(patch_std))) if any(map(len, patch_std)) else None,
         "lane_share": float(near.mean()), "background_share": float(background.mean()), "lights_per_frame": counts[LIGHT] / frames,
         "unknown_per_frame": counts[UNKNOWN] / frames, "pairwise_l1": pair, "temporal_l1": temporal,
         "temporal_change": changed,

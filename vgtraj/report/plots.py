@@ -185,9 +185,12 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
     if "eval/structure/agent_area_m2" in curves:  # cars or specks: a count alone cannot tell
         twin = axes[2].twinx()
         twin.plot(*curves["eval/structure/agent_area_m2"], ":s", color="#8c564b", label="agent area")
+        if "eval/structure/agent_patch_m2" in curves:  # car-sized but soft patches, before the colour split
+            twin.plot(*curves["eval/structure/agent_patch_m2"], ":^", color="#e377c2", label="agent-coloured patch")
         real = curves.get("eval/structure_real/agent_area_m2")
         if real is not None and len(real[1]):
             twin.axhline(real[1][-1], color="#8c564b", linestyle="--", linewidth=1)
+        twin.legend(fontsize=7, loc="lower right")
         twin.set_ylim(bottom=0)
         twin.set_ylabel("median agent area (m²)", color="#8c564b")
     for ax in axes:
