@@ -169,24 +169,23 @@ def agent_colour_patches(frames, meta: dict | None = None, config: DetectConfig 
     of the same size whose colour varies; ``detect_clip`` splits it by colour into specks, so its agents
     alone cannot say whether a generator paints nothing there or a car-sized blob that is not yet flat."""
     config = config or DetectConfig()
+    meta = meta or {}
     frames = check_frames(frames, where)
+    tall = _tall_image(frames)
+    mask = (_classify(tall, _palette_hsv(palette_of(meta, config)), config) == C_AGENT).view(np.uint8)
+    _, labels = cv2.connectedComponents(mask, connectivity=8)
+    st = _blob_stats(labels, frames.shape[1] + 1, geometry(meta, frames, config), tall, np.flatnonzero(mask))
+    keep = st["cnt"] >= config.min_blob_px
+    return st["cnt"][keep].astype(np.int64), st["color_std"][keep]
+
+
+def _tall_image(frames: np.ndarray) -> np.ndarray:
+    """Frames [T,H,W,3] stacked into one [T*(H+1),W,3] image with a white row after each, so masks,
+    morphology and connected components never leak from one frame into the next."""
     t, h, w, _ = frames.shape
-    tall = np.full((t, h + 1, w, 3), 255, np.uint8)  # a white row between frames keeps patches apart
+    tall = np.full((t, h + 1, w, 3), 255, np.uint8)
     tall[:, :h] = frames
-    tall = tall.reshape(t * (h + 1), w, 3)
-    mask = (_classify(tall, _palette_hsv(palette_of(meta or {}, config)), config) == C_AGENT).view(np.uint8)
-    n, labels = cv2.connectedComponents(mask, connectivity=8)
-    idx = np.flatnonzero(mask)
-    lab = labels.ravel()[idx]
-    count = np.bincount(lab, minlength=n).astype(np.float64)
-    pix = tall.reshape(-1, 3)[idx].astype(np.float64)
-    spread = np.zeros(n)
-    for k in range(3):
-        mean = np.bincount(lab, pix[:, k], minlength=n) / np.maximum(count, 1)
-        spread += np.bincount(lab, pix[:, k] ** 2, minlength=n) / np.maximum(count, 1) - mean ** 2
-    keep = np.flatnonzero(count >= config.min_blob_px)
-    keep = keep[keep > 0]
-    return count[keep].astype(np.int64), np.sqrt(np.maximum(spread[keep] / 3, 0.0))
+    return tall.reshape(t * (h + 1), w, 3)
 
 
 def _open(mask: np.ndarray, px: int) -> np.ndarray:
@@ -399,9 +398,7 @@ def detect_clip(frames, meta: dict | None = None, config: DetectConfig | None = 
     geo = geometry(meta, frames, config)
     pal = palette_of(meta, config)
     hp = h + 1  # one white separator row per frame
-    tall = np.full((t, hp, w, 3), 255, np.uint8)
-    tall[:, :h] = frames
-    tall = tall.reshape(t * hp, w, 3)
+    tall = _tall_image(frames)
     sig_hsv = _palette_hsv(pal)
     cls = _classify(tall, sig_hsv, config)
 

@@ -88,6 +88,7 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
         patch_px.append(px)
         patch_std.append(spread)
     frames = n * t
+    patch_px, patch_std = np.concatenate(patch_px), np.concatenate(patch_std)
     lane = np.asarray(pal["lane"], np.int16)
     near = near_colour(clips, lane, cfg.lane_tol)
     background = near_colour(clips, np.asarray(pal["background"], np.int16), cfg.lane_tol)
@@ -100,8 +101,8 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
         "clips": n, "frames": frames,
         "agents_per_frame": counts[AGENT] / frames, "ego_present": ego_frames / frames,
         "agent_area_m2": float(np.median(np.concatenate(agent_areas))) if counts[AGENT] else None,
-        "agent_patch_m2": float(np.median(np.concatenate(patch_px))) * px_area if any(map(len, patch_px)) else None,
-        "agent_patch_color_std": float(np.median(np.concatenate(patch_std))) if any(map(len, patch_std)) else None,
+        "agent_patch_m2": float(np.median(patch_px)) * px_area if patch_px.size else None,
+        "agent_patch_color_std": float(np.median(patch_std)) if patch_std.size else None,
         "lane_share": float(near.mean()), "background_share": float(background.mean()), "lights_per_frame": counts[LIGHT] / frames,
         "unknown_per_frame": counts[UNKNOWN] / frames, "pairwise_l1": pair, "temporal_l1": temporal,
         "temporal_change": changed,
