@@ -12,7 +12,7 @@ window (and unreadable clips) are skipped and counted; the count travels with ea
 (``batch["skipped"]``) so the module can log it across worker processes and ranks.
 
 With ``agent_negatives`` the workers also paint the agents out of every window
-(``vgtraj.training.separability.erase_window``) and the batch carries the erased copies of the windows
+(``vgtraj.training.separability.window_negatives``) and the batch carries the erased copies of the windows
 that had agents, ``batch["negatives"]``: made beside the training step, not in it, and compacted on the
 host, so the step never waits for the device to say how many there are.
 """
@@ -33,6 +33,7 @@ from torch.utils.data import DataLoader, IterableDataset
 from vgtraj.errors import InputError, VgtrajError
 from vgtraj.shards import decode_sample, expand_shards, iter_clips
 from vgtraj.shards.reader import sample_meta
+from vgtraj.training.separability import gather_negatives, require_palette, window_negatives
 
 log = logging.getLogger(__name__)
 
@@ -144,19 +145,9 @@ class ClipStream(IterableDataset):
             video = torch.from_numpy(np.ascontiguousarray(window)).permute(3, 0, 1, 2)  # [3,T,H,W]
             out = {"video": video, "skipped": skipped, "key": clip.key}
             if self.agent_negatives:
-                out.update(self._erased(window))
+                out.update(window_negatives(window, self.raster["palette"], self.agent_specks))
             yield out
             skipped = 0
-
-    def _erased(self, window: np.ndarray) -> dict:
-        """The window with its agents painted out (and shrunk to specks), [3,T,H,W] uint8, and whether it had any."""
-        from vgtraj.training.separability import erase_window
-
-        erased, specked, had = erase_window(window, self.raster["palette"], specks=self.agent_specks)
-        out = {"erased": torch.from_numpy(erased).permute(3, 0, 1, 2), "has_agents": had}
-        if specked is not None:
-            out["specked"] = torch.from_numpy(specked).permute(3, 0, 1, 2)
-        return out
 
     def _long_enough(self, sample: dict) -> bool:
         try:
@@ -187,8 +178,6 @@ class ShardDataModule(L.LightningDataModule):
         self.shard_paths = expand_shards(shards)
         self.raster = read_raster_meta(self.shard_paths)
         if agent_negatives:
-            from vgtraj.training.separability import require_palette
-
             require_palette(self.raster, self.shard_paths[0])
         self.agent_negatives, self.agent_specks = agent_negatives, agent_specks
         self.clip_frames, self.batch_size, self.num_workers = clip_frames, batch_size, num_workers
@@ -217,11 +206,7 @@ class ShardDataModule(L.LightningDataModule):
 
     def on_before_batch_transfer(self, batch, dataloader_idx: int):
         """The erased windows of the windows that had agents, plain then specks, as ``negatives`` (on the host)."""
-        if "erased" in batch:
-            had = torch.as_tensor(batch.pop("has_agents"), dtype=torch.bool)
-            parts = [batch.pop("erased")[had], *([batch.pop("specked")[had]] if "specked" in batch else [])]
-            batch["negatives"] = torch.cat(parts)
-        return batch
+        return gather_negatives(batch) if "erased" in batch else batch
 
     def on_after_batch_transfer(self, batch, dataloader_idx: int):
         """uint8 travels to the device (4x less traffic); scale to [-1, 1] there."""

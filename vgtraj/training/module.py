@@ -16,7 +16,6 @@ from __future__ import annotations
 import copy
 
 import lightning as L
-import numpy as np
 import torch
 import torch.nn.functional as F
 import yaml
@@ -334,20 +333,17 @@ class VideoGAN(L.LightningModule):
         return negatives if negatives.shape[0] else None
 
     def _erase_here(self, real: torch.Tensor) -> torch.Tensor:
-        """``batch["negatives"]`` for a batch that does not carry them (a copy to the host and back)."""
-        from vgtraj.models.generator import uint8_to_videos, videos_to_uint8
-        from vgtraj.training.separability import erase_window
+        """``batch["negatives"]`` for a batch that does not carry them, as the data workers make them
+        (a copy to the host and back)."""
+        from torch.utils.data import default_collate
 
-        specks = self.hparams.agent_negative_specks
-        plain, specked = [], []
-        for window in videos_to_uint8(real).permute(0, 2, 3, 4, 1).cpu().numpy():
-            erased, small, had = erase_window(window, self.raster["palette"], specks=specks)
-            if had:
-                plain.append(erased)
-                specked += [small] if specks > 0 else []
-        shape = (0, *real.shape[2:], real.shape[1])
-        return uint8_to_videos(np.stack(plain + specked) if plain else np.zeros(shape, np.uint8)).to(real.device,
-                                                                                                      real.dtype)
+        from vgtraj.models.generator import videos_to_uint8
+        from vgtraj.training.separability import gather_negatives, window_negatives
+
+        windows = videos_to_uint8(real).permute(0, 2, 3, 4, 1).cpu().numpy()
+        parts = [window_negatives(w, self.raster["palette"], self.hparams.agent_negative_specks) for w in windows]
+        negatives = gather_negatives(default_collate(parts))["negatives"]
+        return negatives.to(real.device).float().div_(127.5).sub_(1.0).to(real.dtype)
 
     def _r1_step(self, real: torch.Tensor, gen: torch.Generator, opt_d) -> torch.Tensor:
         """Lazy R1 through the augmentation, weighted by the interval; every D parameter takes part."""

@@ -136,6 +136,26 @@ def erase_window(window: np.ndarray, palette: dict, tol: int = 30,
     return erased, specked, had
 
 
+def window_negatives(window: np.ndarray, palette: dict, specks: int = 0) -> dict:
+    """One window's part of a batch's agent negatives, as tensors [3,T,H,W] uint8: ``erased``, ``specked``
+    (with ``specks`` > 0) and ``has_agents``. Made per window (in the data workers, or by the module for a
+    batch that does not carry them) and put together by :func:`gather_negatives` after collation."""
+    erased, specked, had = erase_window(window, palette, specks=specks)
+    out = {"erased": torch.from_numpy(erased).permute(3, 0, 1, 2), "has_agents": had}
+    if specked is not None:
+        out["specked"] = torch.from_numpy(specked).permute(3, 0, 1, 2)
+    return out
+
+
+def gather_negatives(batch: dict) -> dict:
+    """A collated batch of :func:`window_negatives` parts → ``batch["negatives"]``: the erased copies of
+    the windows that had agents, then their specked copies (parts removed from the batch)."""
+    had = torch.as_tensor(batch.pop("has_agents"), dtype=torch.bool)
+    parts = [batch.pop("erased")[had], *([batch.pop("specked")[had]] if "specked" in batch else [])]
+    batch["negatives"] = torch.cat(parts)
+    return batch
+
+
 def _paint_specks(frame: np.ndarray, original: np.ndarray, agent: np.ndarray, size: int) -> None:
     """Each connected agent blob of ``original`` as a size×size square of its mean colour at its centre."""
     from scipy import ndimage
