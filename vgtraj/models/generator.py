@@ -346,7 +346,12 @@ def videos_to_uint8(video: torch.Tensor) -> torch.Tensor:
     return ((video.detach().float() + 1.0) * 127.5).round().clamp(0, 255).to(torch.uint8)
 
 
+def uint8_to_pixels(pixels: torch.Tensor) -> torch.Tensor:
+    """uint8 pixels (any layout) -> float in [-1,1]: the inverse of :func:`videos_to_uint8`."""
+    return pixels.float() / 127.5 - 1.0
+
+
 def uint8_to_videos(clips) -> torch.Tensor:
-    """uint8 clips [B,T,H,W,3] (numpy) -> float videos [B,3,T,H,W] in [-1,1]: the inverse of
-    :func:`videos_to_uint8`, as G's output and D's input are laid out."""
-    return torch.from_numpy(np.ascontiguousarray(clips)).permute(0, 4, 1, 2, 3).float() / 127.5 - 1.0
+    """uint8 clips [B,T,H,W,3] (numpy) -> float videos [B,3,T,H,W] in [-1,1], as G's output and D's
+    input are laid out."""
+    return uint8_to_pixels(torch.from_numpy(np.ascontiguousarray(clips)).permute(0, 4, 1, 2, 3))

@@ -31,6 +31,7 @@ import webdataset as wds
 from torch.utils.data import DataLoader, IterableDataset
 
 from vgtraj.errors import InputError, VgtrajError
+from vgtraj.models.generator import uint8_to_pixels
 from vgtraj.shards import decode_sample, expand_shards, iter_clips
 from vgtraj.shards.reader import sample_meta
 from vgtraj.training.separability import gather_negatives, require_palette, window_negatives
@@ -212,7 +213,7 @@ class ShardDataModule(L.LightningDataModule):
         """uint8 travels to the device (4x less traffic); scale to [-1, 1] there."""
         for key in ("video", "negatives"):
             if key in batch:
-                batch[key] = batch[key].float().div_(127.5).sub_(1.0)
+                batch[key] = uint8_to_pixels(batch[key])
         return batch
 
     def state_dict(self) -> dict:

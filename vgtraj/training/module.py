@@ -337,13 +337,13 @@ class VideoGAN(L.LightningModule):
         (a copy to the host and back)."""
         from torch.utils.data import default_collate
 
-        from vgtraj.models.generator import videos_to_uint8
+        from vgtraj.models.generator import uint8_to_pixels, videos_to_uint8
         from vgtraj.training.separability import gather_negatives, window_negatives
 
         windows = videos_to_uint8(real).permute(0, 2, 3, 4, 1).cpu().numpy()
         parts = [window_negatives(w, self.raster["palette"], self.hparams.agent_negative_specks) for w in windows]
         negatives = gather_negatives(default_collate(parts))["negatives"]
-        return negatives.to(real.device).float().div_(127.5).sub_(1.0).to(real.dtype)
+        return uint8_to_pixels(negatives.to(real.device)).to(real.dtype)
 
     def _r1_step(self, real: torch.Tensor, gen: torch.Generator, opt_d) -> torch.Tensor:
         """Lazy R1 through the augmentation, weighted by the interval; every D parameter takes part."""
