@@ -155,6 +155,24 @@ def test_nested_options_from_the_command_line_keep_their_types():
     assert model.G.rgb_gain == 2
 
 
+def test_generator_options_from_the_command_line_reach_G_typed(tmp_path):
+    """Through `vgtraj train` the module's hyper-parameters are the CLI's config, where
+    `--model.generator.output_clamp false` is the string 'false': G, and the G generation rebuilds from the
+    checkpoint, must read it as False (a string would be truthy and leave the clamp on)."""
+    from test_training_fixtures import make_box_shards
+
+    from vgtraj.training.module import build_generator
+
+    shards = make_box_shards(tmp_path / "shards", shards=1, per_shard=2)
+    extra = ["--model.generator.output_clamp", "false", "--model.generator.rgb_gain", "0.5"]
+    run_train(tiny_train_args(shards, tmp_path / "run", max_steps=1, every=1, extra=extra))
+    hparams = load_checkpoint(tmp_path / "run" / "checkpoints" / "last.ckpt")["hyper_parameters"]
+    assert hparams["generator"]["output_clamp"] == "false"  # what the CLI stores ...
+    G = build_generator(hparams)
+    assert G.output_clamp is False and G.rgb_gain == 0.5  # ... and what G reads
+    assert G.mapping[0].weight.shape[0] == 32  # the preset's own options (TINY_GENERATOR) still apply
+
+
 def test_lr_decay_falls_linearly_to_zero_at_max_steps(run, tmp_path):
     """With model.lr_decay both optimisers' rates at iteration i are their built rates x (1 - i / max_steps)."""
     shards = run.parent / "shards"

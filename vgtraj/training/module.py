@@ -28,11 +28,14 @@ DEFAULT_RASTER = {"height": 96, "width": 54, "fps": 10.0}
 
 
 def build_generator(hparams) -> torch.nn.Module:
-    """The generator a checkpoint's hyper-parameters describe (shared by training and generation)."""
+    """The generator a checkpoint's hyper-parameters describe (shared by training and generation).
+
+    Under `vgtraj train` the hyper-parameters are the command line's config, so a value given as
+    ``--model.generator.output_clamp false`` is still the string 'false' here (truthy): read as YAML."""
     from vgtraj.models import Generator
 
     raster = {**DEFAULT_RASTER, **(hparams.get("raster") or {})}
-    kwargs = dict(hparams.get("generator") or {})
+    kwargs = dict(_parsed_values(hparams.get("generator")) or {})
     background = (raster.get("palette") or {}).get("background", (255, 255, 255))
     kwargs.setdefault("rgb_offset", tuple(float(c) / 127.5 - 1.0 for c in background))
     return Generator(height=int(raster["height"]), width=int(raster["width"]), width_mult=hparams["width_mult"],
@@ -52,10 +55,18 @@ def build_discriminator(hparams) -> torch.nn.Module:
 
 def _parsed_values(options: dict | None) -> dict | None:
     """Command-line values of the dict-typed options arrive as strings (``--model.augment.translation
-    0.125`` gives '0.125'); read each as YAML, so numbers, booleans and lists get their types."""
+    0.125`` gives '0.125'); read each as YAML, so numbers, booleans and lists get their types. A string
+    that is not YAML stays a string, for the option's own check to refuse."""
     if options is None:
         return None
-    return {k: yaml.safe_load(v) if isinstance(v, str) else v for k, v in options.items()}
+    return {k: _yaml_or_string(v) if isinstance(v, str) else v for k, v in options.items()}
+
+
+def _yaml_or_string(value: str):
+    try:
+        return yaml.safe_load(value)
+    except yaml.YAMLError:
+        return value
 
 
 def halves_l1(x: torch.Tensor) -> torch.Tensor:
