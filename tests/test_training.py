@@ -187,15 +187,22 @@ def test_lr_decay_falls_linearly_to_zero_at_max_steps(run, tmp_path):
 
 
 def test_dynamics_are_logged_and_measuring_them_changes_nothing(run, tmp_path):
-    """G's step and drift are logged at every logging step (every step in the tiny run); a run that logs
-    them at none of its steps ends with the same weights and statistics, so the measurement is free of
-    side effects (G's BatchNorm buffers are put back)."""
+    """G's step, drift and each block's say are logged at every logging step (every step in the tiny run);
+    a run that logs them at none of its steps ends with the same weights and statistics, so the
+    measurement is free of side effects (G's BatchNorm buffers are put back, no gradient is left)."""
     import csv
+
+    from vgtraj.training.module import build_generator
 
     rows = [r for r in csv.DictReader(open(run / "metrics.csv")) if r.get("dynamics/g_step_l1")]
     assert len(rows) == 4 and all(float(r["dynamics/g_step_l1"]) > 0 for r in rows)
     assert [bool(r.get("dynamics/g_drift_l1")) for r in rows] == [False, True, True, True]
     assert all(float(r["dynamics/real_spread_l1"]) > 0 for r in rows)
+    ckpt = load_checkpoint(run / "checkpoints" / "last.ckpt")
+    G = build_generator(ckpt["hyper_parameters"])
+    say = [f"dynamics/say/t{k}" for k in range(len(G.temporal_blocks))]
+    say += [f"dynamics/say/f{k}" for k in range(len(G.frame_blocks))]
+    assert all(float(r[key]) > 0 for r in rows for key in say)  # every block of G has its say logged
     root = tmp_path / "quiet"
     run_train(tiny_train_args(run.parent / "shards", root, max_steps=4,
                               extra=["--trainer.log_every_n_steps", "1000"]))

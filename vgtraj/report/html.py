@@ -159,7 +159,7 @@ def write_training_report(run_dir, out: Path | None = None) -> Path:
     the latest evaluation's paper figures (``RUN_DIR/eval/iter-*``) and the last values as a table."""
     from vgtraj.errors import InputError
     from vgtraj.metrics.scene_stats import FEATURES
-    from vgtraj.report.plots import learning_curves, read_curves
+    from vgtraj.report.plots import dynamics_curves, learning_curves, read_curves
 
     run_dir = Path(run_dir)
     csv_path = run_dir / "metrics.csv"
@@ -180,6 +180,13 @@ def write_training_report(run_dir, out: Path | None = None) -> Path:
         "clips'; collapse reads as 0); dashed lines are the real clips' values.</p>",
         f"<h2>Learning curves</h2><img id='learning-curves' src='{data_uri(paths['png'].read_bytes(), 'image/png')}'>",
     ]
+    moves = read_curves(csv_path, prefix="dynamics/")
+    if moves:
+        figure = dynamics_curves(moves, out.parent / "g_dynamics")
+        parts += ["<h2>How G moves</h2><p>A G that learns drifts about as far as its steps add up to; one that "
+                  "oscillates drifts far less. Each block's say: the gradient of a fixed random read-out of G's "
+                  "clips with respect to the block's weights, relative to them.</p>",
+                  f"<img id='g-dynamics' src='{data_uri(figure['png'].read_bytes(), 'image/png')}'>"]
     last = {k: (int(v[0][-1]), float(v[1][-1])) for k, v in sorted(curves.items()) if len(v[0])}
     rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{step}</td><td>{_fmt(val)}</td></tr>"
                    for k, (step, val) in last.items())

@@ -201,3 +201,32 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
     paths = save_figure(fig, stem)
     plt.close(fig)
     return paths
+
+
+def dynamics_curves(curves: dict, stem: Path) -> dict[str, Path]:
+    """How G moves against the iteration (``dynamics/*`` of metrics.csv): its step and drift beside the
+    spread of real clips, and each block's say in its clips on a log scale (a block whose say falls by
+    orders of magnitude no longer shapes the samples)."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8))
+    for key, style in (("dynamics/g_step_l1", "-"), ("dynamics/g_drift_l1", "-"), ("dynamics/real_spread_l1", "--")):
+        if key in curves:
+            axes[0].plot(*curves[key], style, label=key.split("/")[-1])
+    axes[0].set_title("G's step and drift, pixels in [-1, 1] (dashed: two real clips apart)", fontsize=9)
+    say = sorted(k for k in curves if k.startswith("dynamics/say/"))
+    temporal = [k for k in say if k.split("/")[-1].startswith("t")]
+    for key in say:
+        cmap = plt.cm.Blues if key in temporal else plt.cm.Oranges
+        group = temporal if key in temporal else [k for k in say if k not in temporal]
+        axes[1].plot(*curves[key], color=cmap(0.4 + 0.6 * group.index(key) / max(1, len(group) - 1)),
+                     label=key.split("/")[-1])
+    if say:
+        axes[1].set_yscale("log")
+    axes[1].set_title("each block's say in G's clips (t: temporal, coarsest first; f: per-frame)", fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("iteration")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    paths = save_figure(fig, stem)
+    plt.close(fig)
+    return paths

@@ -169,6 +169,7 @@ class VideoGAN(L.LightningModule):
         self.last_real: torch.Tensor | None = None  # for the sample panel
         self._drift_z: torch.Tensor | None = None  # fixed noise whose clips _dynamics follows
         self._drift_prev: torch.Tensor | None = None
+        self._readout: torch.Tensor | None = None  # fixed random read-out of those clips, for _block_say
 
     # ---------------------------------------------------------------- helpers
     def configure_optimizers(self):
@@ -238,6 +239,33 @@ class VideoGAN(L.LightningModule):
         self._drift_prev = now
         if real.shape[0] >= 2:
             out["dynamics/real_spread_l1"] = halves_l1(real)
+        out.update(self._block_say(now))
+        return out
+
+    def _block_say(self, clips: torch.Tensor) -> dict:
+        """``dynamics/say/t<k>`` and ``f<k>``: how much each temporal and per-frame block of G still has a
+        say in its clips, as the gradient of a fixed random linear read-out of the fixed batch's clips with
+        respect to the block's two convs, relative to their weight norm. In the demo the blocks on the
+        coarsest grids, where w first becomes a layout, lose 50-230x of it by iteration 750 while the
+        frame blocks keep theirs (docs/learning.md). ``torch.autograd.grad`` leaves ``.grad`` alone and
+        G's buffers are put back, so measuring changes nothing in the run."""
+        if self._readout is None or self._readout.shape != clips.shape:
+            fixed = torch.Generator(device=self.device).manual_seed(step_seed(self.hparams.seed, self.global_rank, -2))
+            self._readout = torch.randn(clips.shape, generator=fixed, device=self.device)
+        blocks = [(f"t{k}", b) for k, b in enumerate(self.G.temporal_blocks)]
+        blocks += [(f"f{k}", b) for k, b in enumerate(self.G.frame_blocks)]
+        weights = [w for _, b in blocks for w in (b.conv0.weight, b.conv1.weight)]
+        saved = [b.detach().clone() for b in self.G.buffers()]
+        with torch.enable_grad():
+            readout = (self.G(self._drift_z).float() * self._readout).mean()
+            grads = torch.autograd.grad(readout, weights)
+        for buffer, value in zip(self.G.buffers(), saved):
+            buffer.copy_(value)
+        out = {}
+        with torch.no_grad():
+            for k, (name, _) in enumerate(blocks):
+                g, w = grads[2 * k: 2 * k + 2], weights[2 * k: 2 * k + 2]
+                out[f"dynamics/say/{name}"] = torch.sqrt(sum(x.square().sum() for x in g) / sum(x.square().sum() for x in w))
         return out
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
