@@ -246,7 +246,7 @@ class VideoGAN(L.LightningModule):
         """``dynamics/say/t<k>`` and ``f<k>``: how much each temporal and per-frame block of G still has a
         say in its clips, as the gradient of a fixed random linear read-out of the fixed batch's clips with
         respect to the block's two convs, relative to their weight norm. In the demo the blocks on the
-        coarsest grids, where w first becomes a layout, lose 50-230x of it by iteration 750 while the
+        coarsest grids, where w first becomes a layout, lose 13-20x of it within 25 iterations while the
         frame blocks keep theirs (docs/learning.md). ``torch.autograd.grad`` leaves ``.grad`` alone and
         G's buffers are put back, so measuring changes nothing in the run."""
         if self._readout is None or self._readout.shape != clips.shape:
