@@ -214,11 +214,10 @@ def dynamics_curves(curves: dict, stem: Path) -> dict[str, Path]:
     axes[0].set_title("G's step and drift, pixels in [-1, 1] (dashed: two real clips apart)", fontsize=9)
     say = sorted(k for k in curves if k.startswith("dynamics/say/"))
     temporal = [k for k in say if k.split("/")[-1].startswith("t")]
-    for key in say:
-        cmap = plt.cm.Blues if key in temporal else plt.cm.Oranges
-        group = temporal if key in temporal else [k for k in say if k not in temporal]
-        axes[1].plot(*curves[key], color=cmap(0.4 + 0.6 * group.index(key) / max(1, len(group) - 1)),
-                     label=key.split("/")[-1])
+    frame = [k for k in say if k not in temporal]
+    for group, cmap in ((temporal, plt.cm.Blues), (frame, plt.cm.Oranges)):
+        for i, key in enumerate(group):
+            axes[1].plot(*curves[key], color=cmap(0.4 + 0.6 * i / max(1, len(group) - 1)), label=key.split("/")[-1])
     if say:
         axes[1].set_yscale("log")
     axes[1].set_title("each block's say in G's clips (t: temporal, coarsest first; f: per-frame)", fontsize=9)

@@ -13,6 +13,7 @@ All randomness of a step (noise, window crop, augmentation) comes from a generat
 
 from __future__ import annotations
 
+import contextlib
 import copy
 
 import lightning as L
@@ -213,15 +214,22 @@ class VideoGAN(L.LightningModule):
         starts = torch.randint(0, h.gen_frames - h.train_frames + 1, (batch,), generator=gen, device=gen.device)
         return torch.stack([v[:, s:s + h.train_frames] for v, s in zip(video, starts.tolist())]), z, video
 
-    def _clips_without_side_effects(self, z: torch.Tensor) -> torch.Tensor:
-        """G(z) in G's current mode, with G's buffers (BatchNorm statistics, magnitude EMAs) put back, so
-        measuring changes nothing in the run."""
+    @contextlib.contextmanager
+    def _buffers_put_back(self):
+        """G's buffers (BatchNorm statistics, magnitude EMAs) as they were on entry, after the block: a
+        measuring forward in training mode changes nothing in the run."""
         saved = [b.detach().clone() for b in self.G.buffers()]
-        with torch.no_grad():
-            video = self.G(z).float()
-            for buffer, value in zip(self.G.buffers(), saved):
-                buffer.copy_(value)
-        return video
+        try:
+            yield
+        finally:
+            with torch.no_grad():
+                for buffer, value in zip(self.G.buffers(), saved):
+                    buffer.copy_(value)
+
+    def _clips_without_side_effects(self, z: torch.Tensor) -> torch.Tensor:
+        """G(z) in G's current mode, G's buffers put back."""
+        with self._buffers_put_back(), torch.no_grad():
+            return self.G(z).float()
 
     def _dynamics(self, z: torch.Tensor, before: torch.Tensor, real: torch.Tensor) -> dict:
         """How G moves (pixels in [-1,1], mean absolute differences), logged at logging steps:
@@ -233,40 +241,39 @@ class VideoGAN(L.LightningModule):
         if self._drift_z is None:  # the same clips in every run of this seed, resumed or not
             fixed = torch.Generator(device=self.device).manual_seed(step_seed(self.hparams.seed, self.global_rank, -1))
             self._drift_z = self.G.make_noise(z.shape[0], self.hparams.gen_frames, generator=fixed, device=self.device)
-        now = self._clips_without_side_effects(self._drift_z)
+        now, say = self._drift_clips_and_block_say()
         if self._drift_prev is not None:
             out["dynamics/g_drift_l1"] = (now - self._drift_prev).abs().mean()
         self._drift_prev = now
         if real.shape[0] >= 2:
             out["dynamics/real_spread_l1"] = halves_l1(real)
-        out.update(self._block_say(now))
+        out.update(say)
         return out
 
-    def _block_say(self, clips: torch.Tensor) -> dict:
-        """``dynamics/say/t<k>`` and ``f<k>``: how much each temporal and per-frame block of G still has a
-        say in its clips, as the gradient of a fixed random linear read-out of the fixed batch's clips with
-        respect to the block's two convs, relative to their weight norm. In the demo the blocks on the
-        coarsest grids, where w first becomes a layout, lose 13-20x of it within 25 iterations while the
-        frame blocks keep theirs (docs/learning.md). ``torch.autograd.grad`` leaves ``.grad`` alone and
-        G's buffers are put back, so measuring changes nothing in the run."""
-        if self._readout is None or self._readout.shape != clips.shape:
-            fixed = torch.Generator(device=self.device).manual_seed(step_seed(self.hparams.seed, self.global_rank, -2))
-            self._readout = torch.randn(clips.shape, generator=fixed, device=self.device)
+    def _drift_clips_and_block_say(self) -> tuple[torch.Tensor, dict]:
+        """G's clips of the fixed drift noise, and from the same forward ``dynamics/say/t<k>`` and ``f<k>``:
+        how much each temporal and per-frame block of G still has a say in them, as the gradient of a fixed
+        random linear read-out of the clips with respect to the block's two convs, relative to their weight
+        norm. In the demo the blocks on the coarsest grids, where w first becomes a layout, lose 13-20x of
+        it within 25 iterations while the frame blocks keep theirs (docs/learning.md).
+        ``torch.autograd.grad`` leaves ``.grad`` alone and G's buffers are put back, so measuring changes
+        nothing in the run."""
         blocks = [(f"t{k}", b) for k, b in enumerate(self.G.temporal_blocks)]
         blocks += [(f"f{k}", b) for k, b in enumerate(self.G.frame_blocks)]
         weights = [w for _, b in blocks for w in (b.conv0.weight, b.conv1.weight)]
-        saved = [b.detach().clone() for b in self.G.buffers()]
-        with torch.enable_grad():
-            readout = (self.G(self._drift_z).float() * self._readout).mean()
-            grads = torch.autograd.grad(readout, weights)
-        for buffer, value in zip(self.G.buffers(), saved):
-            buffer.copy_(value)
-        out = {}
+        with self._buffers_put_back(), torch.enable_grad():
+            video = self.G(self._drift_z).float()
+            if self._readout is None or self._readout.shape != video.shape:
+                fixed = torch.Generator(device=self.device).manual_seed(
+                    step_seed(self.hparams.seed, self.global_rank, -2))
+                self._readout = torch.randn(video.shape, generator=fixed, device=self.device)
+            grads = torch.autograd.grad((video * self._readout).mean(), weights)
+        say = {}
         with torch.no_grad():
             for k, (name, _) in enumerate(blocks):
                 g, w = grads[2 * k: 2 * k + 2], weights[2 * k: 2 * k + 2]
-                out[f"dynamics/say/{name}"] = torch.sqrt(sum(x.square().sum() for x in g) / sum(x.square().sum() for x in w))
-        return out
+                say[f"dynamics/say/{name}"] = torch.sqrt(sum(x.square().sum() for x in g) / sum(x.square().sum() for x in w))
+        return video.detach(), say
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["vgtraj"] = {"skipped_clips": self.skipped_clips}
