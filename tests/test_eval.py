@@ -202,7 +202,8 @@ def test_callback_logs_scene_statistics_during_training(tmp_path_factory, tmp_pa
     with open(tmp_path / "metrics.csv", newline="") as f:
         rows = [r for r in csv.DictReader(f) if r.get("eval/structure/agents_per_frame")]
     assert rows and {"eval/mean_jsd", "eval/structure/ego_present", "eval/structure_real/lane_share",
-                     "eval/features_above_floor"} <= set(rows[0])
+                     "eval/features_above_floor", "eval/structure/variation_rank",
+                     "eval/structure_real/variation_rank"} <= set(rows[0])
     d_read = [r for r in rows if r.get("eval/d_agents/erased_lower_share")]  # the run's D on real agents
     assert d_read and all(0.0 <= float(r["eval/d_agents/erased_lower_share"]) <= 1.0 for r in d_read)
     html = (tmp_path / "report.html").read_text()  # written by the callback itself
@@ -212,10 +213,11 @@ def test_callback_logs_scene_statistics_during_training(tmp_path_factory, tmp_pa
 
 def test_training_report_plots_the_logged_evaluations(tmp_path, capsys):
     header = ["epoch", "step", "loss/d", "eval/mean_jsd", "eval/sizes/jsd", "eval/structure/agents_per_frame",
-              "eval/structure_real/agents_per_frame", "eval/structure/diversity"]
-    lines = [",".join(header), "0,10,0.5,,,,,"]
+              "eval/structure_real/agents_per_frame", "eval/structure/diversity", "eval/structure/variation_rank",
+              "eval/structure_real/variation_rank"]
+    lines = [",".join(header), "0,10,0.5,,,,,,,"]
     for step, jsd in ((100, 0.9), (200, 0.6), (300, 0.4)):
-        lines.append(f"0,{step},,{jsd},{jsd},{jsd:.1f},1.2,{1 - jsd:.1f}")
+        lines.append(f"0,{step},,{jsd},{jsd},{jsd:.1f},1.2,{1 - jsd:.1f},{4 * (1 - jsd):.1f},5.0")
     (tmp_path / "metrics.csv").write_text("\n".join(lines) + "\n")
     assert main(["report", str(tmp_path)]) == 0
     html = (tmp_path / "report.html").read_text()

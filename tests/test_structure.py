@@ -39,9 +39,21 @@ def test_blank_noise_and_collapsed_sets_score_differently(real):
     assert noise["unknown_per_frame"] > 10 * max(stats["unknown_per_frame"], 0.1)
     collapsed = structural_stats(np.repeat(arr[:1], len(arr), 0), meta, reference=stats)
     assert collapsed["diversity"] == 0 and collapsed["ego_present"] > 0.95
+    assert collapsed["variation_rank"] == 0
     frozen = structural_stats(np.repeat(arr[:, :1], arr.shape[1], 1), meta, reference=stats)
     assert frozen["temporal_l1"] == 0 and stats["temporal_l1"] > 0
     assert frozen["temporal_change"] == 0 and stats["temporal_change"] > 0
+
+
+def test_two_layouts_taking_turns_are_diverse_by_l1_but_vary_along_one_direction(real):
+    """A set that alternates between two real clips keeps half the real set's clip-to-clip L1, but varies
+    along one direction; the real clips, each its own scene, along several."""
+    arr, meta, stats = real
+    assert stats["variation_rank"] > 3  # six clips: at most 5
+    two = structural_stats(arr[np.arange(len(arr)) % 2], meta, reference=stats)
+    assert two["diversity"] > 0.4
+    assert two["variation_rank"] == pytest.approx(1.0, abs=1e-6)
+    assert structural_stats(arr[:1], meta)["variation_rank"] is None  # one clip has no variation to read
 
 
 def test_a_shimmer_is_not_motion(real):

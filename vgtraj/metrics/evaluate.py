@@ -160,7 +160,8 @@ def pdf_rows(pdfs: dict[str, dict]) -> list[list]:
 
 
 STRUCTURE_KEYS = ("agents_per_frame", "agent_area_m2", "agent_patch_m2", "agent_patch_color_std", "ego_present",
-                  "lane_share", "lights_per_frame", "unknown_per_frame", "diversity", "temporal_l1", "temporal_change")
+                  "lane_share", "lights_per_frame", "unknown_per_frame", "diversity", "variation_rank", "temporal_l1",
+                  "temporal_change")
 
 
 def eval_scalars(result: dict) -> dict:

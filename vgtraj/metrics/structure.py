@@ -25,6 +25,13 @@ Measures (the palette is the clip meta's, else the paper's):
   time index; ``diversity`` is that figure over the ``reference`` set's (real clips: ~1; samples
   collapsed onto one clip: ~0). ``temporal_l1``: the same between consecutive frames of one clip
   (frozen clips: 0).
+* ``variation_rank``: along how many independent directions the clips differ from one another: the
+  participation ratio (sum of eigenvalues squared over the sum of their squares) of the Gram matrix of the
+  mean-removed clips, at most ``rank_clips`` of them (evenly spaced; at most ``rank_clips - 1``, 0 for
+  identical clips). ``diversity`` cannot see it: clips that all move the one layout about can differ by as
+  much L1 as real ones. The demo's real windows read about 5 over 16 clips; its G, whose features lose all
+  but one or two directions of sample variation on the coarse grids within 50 iterations, about 2
+  (docs/learning.md). Fewer clips read lower, so compare sets of the same size.
 * ``temporal_change``: share of pixels whose colour changes from one frame to the next by more than
   ``lane_tol`` in some channel: the motion a detector can see. ``temporal_l1`` cannot tell motion from
   shimmer: a generator whose agents stood still but whose whole canvas wavered by a few grey levels
@@ -40,7 +47,7 @@ import numpy as np
 from vgtraj.errors import InputError
 
 KEYS = ("clips", "frames", "agents_per_frame", "agent_area_m2", "agent_patch_m2", "agent_patch_color_std", "ego_present", "lane_share", "background_share", "lights_per_frame",
-        "unknown_per_frame", "pairwise_l1", "temporal_l1", "temporal_change", "diversity")
+        "unknown_per_frame", "pairwise_l1", "temporal_l1", "temporal_change", "diversity", "variation_rank")
 
 
 @dataclass
@@ -50,6 +57,7 @@ class StructureConfig:
     ego_min_rect: float = 0.6
     max_pair_clips: int = 32  # pairwise L1 on at most this many clips ...
     max_pair_frames: int = 16  # ... and this many time indices (evenly spaced), so cost stays bounded
+    rank_clips: int = 16  # variation_rank over at most this many clips (it grows with their number)
 
 
 def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict | None = None,
@@ -106,7 +114,7 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
         "lane_share": float(near.mean()), "background_share": float(background.mean()), "lights_per_frame": counts[LIGHT] / frames,
         "unknown_per_frame": counts[UNKNOWN] / frames, "pairwise_l1": pair, "temporal_l1": temporal,
         "temporal_change": changed,
-        "diversity": diversity,
+        "diversity": diversity, "variation_rank": _variation_rank(clips, cfg),
     }
 
 
@@ -142,16 +150,31 @@ def _check(clips) -> np.ndarray:
     return arr
 
 
+def _picked(clips: np.ndarray, num_clips: int, num_frames: int) -> np.ndarray:
+    """[n, features] int16: ``num_clips`` evenly spaced clips, each at ``num_frames`` evenly spaced frames."""
+    n, t = clips.shape[:2]
+    pick = np.unique(np.linspace(0, n - 1, min(n, num_clips)).round().astype(int))
+    times = np.unique(np.linspace(0, t - 1, min(t, num_frames)).round().astype(int))
+    return clips[pick][:, times].reshape(len(pick), -1).astype(np.int16)
+
+
+def _variation_rank(clips: np.ndarray, cfg: StructureConfig) -> float | None:
+    """Participation ratio of the clip-to-clip variation (None for one clip, 0 for identical clips)."""
+    if clips.shape[0] < 2:
+        return None
+    sub = _picked(clips, cfg.rank_clips, cfg.max_pair_frames).astype(np.float64)
+    sub -= sub.mean(axis=0)
+    eig = np.clip(np.linalg.eigvalsh(sub @ sub.T), 0.0, None)
+    return float(eig.sum() ** 2 / np.square(eig).sum()) if eig.sum() > 0 else 0.0
+
+
 def _pairwise_l1(clips: np.ndarray, cfg: StructureConfig) -> float | None:
     """Mean |a - b| / 255 over pairs of different clips, frame t against frame t (None for one clip)."""
-    n, t = clips.shape[:2]
-    if n < 2:
+    if clips.shape[0] < 2:
         return None
-    pick = np.unique(np.linspace(0, n - 1, min(n, cfg.max_pair_clips)).round().astype(int))
-    times = np.unique(np.linspace(0, t - 1, min(t, cfg.max_pair_frames)).round().astype(int))
-    sub = clips[pick][:, times].reshape(len(pick), -1).astype(np.int16)
+    sub = _picked(clips, cfg.max_pair_clips, cfg.max_pair_frames)
     total, pairs = 0.0, 0
-    for i in range(len(pick) - 1):
+    for i in range(len(sub) - 1):
         total += float(np.abs(sub[i + 1:] - sub[i]).mean(1).sum())
-        pairs += len(pick) - 1 - i
+        pairs += len(sub) - 1 - i
     return total / pairs / 255.0

@@ -182,17 +182,11 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
             elif name == "diversity" and f"eval/structure/{name}" in curves:
                 ax.axhline(1.0, color=color, linestyle="--", linewidth=1)  # diversity is relative to real
         ax.set_title(title, fontsize=9)
-    if "eval/structure/agent_area_m2" in curves:  # cars or specks: a count alone cannot tell
-        twin = axes[2].twinx()
-        twin.plot(*curves["eval/structure/agent_area_m2"], ":s", color="#8c564b", label="agent area")
-        if "eval/structure/agent_patch_m2" in curves:  # car-sized but soft patches, before the colour split
-            twin.plot(*curves["eval/structure/agent_patch_m2"], ":^", color="#e377c2", label="agent-coloured patch")
-        real = curves.get("eval/structure_real/agent_area_m2")
-        if real is not None and len(real[1]):
-            twin.axhline(real[1][-1], color="#8c564b", linestyle="--", linewidth=1)
-        twin.legend(fontsize=7, loc="lower right")
-        twin.set_ylim(bottom=0)
-        twin.set_ylabel("median agent area (m²)", color="#8c564b")
+    # cars or specks: a count alone cannot tell (the patches: car-sized but soft, before the colour split)
+    _twin_curves(axes[2], curves, (("agent_area_m2", ":s", "#8c564b", "agent area"),
+                                   ("agent_patch_m2", ":^", "#e377c2", "agent-coloured patch")), "median agent area (m²)")
+    # one layout moved about, or many: L1 diversity cannot tell
+    _twin_curves(axes[3], curves, (("variation_rank", ":D", "#7f7f7f", "variation rank"),), "variation rank")
     for ax in axes:
         ax.set_xlabel("iteration")
         if ax.get_legend_handles_labels()[0]:
@@ -201,6 +195,24 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
     paths = save_figure(fig, stem)
     plt.close(fig)
     return paths
+
+
+def _twin_curves(ax, curves: dict, lines, ylabel: str) -> None:
+    """Structural measures on their own scale, on a twin of ``ax``: (name, style, colour, label) each, the
+    real clips' value of the first as a dashed line. Nothing is drawn without the first's curve."""
+    first, _, color, _ = lines[0]
+    if f"eval/structure/{first}" not in curves:
+        return
+    twin = ax.twinx()
+    for name, style, line_color, label in lines:
+        if f"eval/structure/{name}" in curves:
+            twin.plot(*curves[f"eval/structure/{name}"], style, color=line_color, label=label)
+    real = curves.get(f"eval/structure_real/{first}")
+    if real is not None and len(real[1]):
+        twin.axhline(real[1][-1], color=color, linestyle="--", linewidth=1)
+    twin.legend(fontsize=7, loc="lower right")
+    twin.set_ylim(bottom=0)
+    twin.set_ylabel(ylabel, color=color)
 
 
 def dynamics_curves(curves: dict, stem: Path) -> dict[str, Path]:
