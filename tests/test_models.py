@@ -155,6 +155,53 @@ def test_batchnorm_synthesis_uses_running_statistics_in_eval_and_batch_statistic
         tiny_generator(synthesis="adain")
 
 
+def _participation_ratio(x: torch.Tensor) -> float:
+    """How many directions carry the channels' variance ([B, C, ...]: 1 when all carry one signal)."""
+    f = x.transpose(0, 1).flatten(1)
+    eig = torch.linalg.eigvalsh(torch.cov(f)).clamp(min=0)
+    return float(eig.sum() ** 2 / eig.square().sum())
+
+
+def test_group_whitening_keeps_apart_channels_that_batchnorm_leaves_carrying_one_signal():
+    """16 channels that are one signal plus half as much noise each: BatchNorm gives each unit variance and
+    leaves them mostly one direction; whitening spreads the variance over the directions the noise opens
+    (five Newton-Schulz steps whiten directions down to about 1/100 of the strongest; weaker ones only
+    partly). In eval mode it is the fixed map of its running statistics, whatever the batch."""
+    from vgtraj.models.layers import GroupWhitening
+
+    gen = torch.Generator().manual_seed(0)
+    signal = torch.randn(8, 1, 4, 5, 5, generator=gen)
+    x = signal + 0.5 * torch.randn(8, 16, 4, 5, 5, generator=gen) + torch.arange(16.0)[None, :, None, None, None]
+    assert _participation_ratio(torch.nn.BatchNorm3d(16)(x)) < 2
+    white = GroupWhitening(16)
+    y = white(x)
+    assert _participation_ratio(y) > 8
+    torch.testing.assert_close(y.mean(dim=(0, 2, 3, 4)), torch.zeros(16), atol=1e-4, rtol=0)
+    for _ in range(60):
+        white(x)
+    white.eval()
+    with torch.no_grad():
+        together, alone = white(x), torch.cat([white(x[i:i + 1]) for i in range(8)])
+    torch.testing.assert_close(together, alone, atol=1e-5, rtol=0)
+    assert _participation_ratio(together) > 8
+
+
+@pytest.mark.parametrize("chunk", [32, 1000])
+def test_whitened_synthesis_is_batch_independent_and_chunks_exactly(chunk):
+    G = tiny_generator(synthesis="batchnorm", norm="whiten")
+    assert sum(type(m).__name__ == "GroupWhitening" for m in G.modules()) == 1 + 2 * 10
+    z = noise(G, 3, 70, 4)
+    with torch.no_grad():
+        full = G(z)
+        alone = torch.cat([G(z[i:i + 1]) for i in range(3)])
+        pieces = torch.cat(list(G.synthesize_chunks(z, chunk_frames=chunk)), dim=2)
+    torch.testing.assert_close(alone, full, atol=1e-5, rtol=0)
+    torch.testing.assert_close(pieces, full, atol=1e-5, rtol=0)
+    assert (full[0] - full[1]).abs().mean() > 1e-3
+    with pytest.raises(VgtrajError, match="norm must be one of"):
+        tiny_generator(synthesis="batchnorm", norm="layer")
+
+
 def test_noise_too_short_or_misshaped_is_a_clear_error():
     G = tiny_generator()
     with pytest.raises(VgtrajError, match="at least"):

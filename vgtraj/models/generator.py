@@ -43,6 +43,7 @@ from vgtraj.models.layers import (
     LRELU_SLOPE,
     EqConv3d,
     EqLinear,
+    GroupWhitening,
     ModConv3d,
     activate,
     conv_layout,
@@ -52,6 +53,7 @@ from vgtraj.models.layers import (
 )
 from vgtraj.models.noise import TemporalNoise
 
+NORMS = {"batch": nn.BatchNorm3d, "whiten": GroupWhitening}  # the batchnorm synthesis's normalisations
 Range = tuple[int, int]  # inclusive first and last position, in output frames
 SQRT_HALF = 1 / math.sqrt(2)
 
@@ -123,19 +125,21 @@ class PlainBlock(nn.Module):
     """The ``batchnorm`` synthesis's block: two plain (kt×3×3) convs, valid in time, each followed by
     BatchNorm (the first also by a per-channel bias from w at the block's rate, then leaky ReLU), then an
     optional nearest spatial ×2. Same interface as ``SynthesisBlock``; ``finish`` applies the second
-    activation. The w bias starts at zero, so at initialisation only the input projection sees w."""
+    activation. The w bias starts at zero, so at initialisation only the input projection sees w.
+    ``norm`` builds the two normalisations from a channel count (BatchNorm, or ``GroupWhitening``)."""
 
-    def __init__(self, cin: int, cout: int, w_dim: int, kt: int, size: tuple[int, int] | None):
+    def __init__(self, cin: int, cout: int, w_dim: int, kt: int, size: tuple[int, int] | None,
+                 norm=nn.BatchNorm3d):
         super().__init__()
         self.size = size
         self.kt = kt
         self.conv0 = nn.Conv3d(cin, cout, (kt, 3, 3), padding=(0, 1, 1))
-        self.norm0 = nn.BatchNorm3d(cout)
+        self.norm0 = norm(cout)
         self.w_bias = nn.Linear(w_dim, cout)
         nn.init.zeros_(self.w_bias.weight)
         nn.init.zeros_(self.w_bias.bias)
         self.conv1 = nn.Conv3d(cout, cout, (kt, 3, 3), padding=(0, 1, 1))
-        self.norm1 = nn.BatchNorm3d(cout)
+        self.norm1 = norm(cout)
 
     def forward(self, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
         c = self.kt // 2
@@ -155,6 +159,8 @@ class Generator(nn.Module):
     noise padding is about the longest period). ``temporal_channels``/``frame_channels`` are the
     full-width output channels of the temporal and per-frame blocks, scaled by ``width_mult``;
     ``temporal_up``/``frame_up`` name the blocks that double space (the reference's T1, T3, F0, F2).
+    ``norm`` (``batchnorm`` synthesis only): ``batch``, per-channel BatchNorm, or ``whiten``, which also
+    decorrelates channels (``GroupWhitening``).
     ``output_clamp`` clips the clips to the pixel range [-1, 1] on the way out but passes gradients
     through as if it did not: real clips never leave that range, so without it D can tell a fake by a
     pixel a little past white, and G has to hold the background exactly at the edge.
@@ -168,11 +174,14 @@ class Generator(nn.Module):
                  w_filter_taps: int = 13, mapping_lr_mul: float = 0.01, rgb_gain: float = 0.25,
                  magnitude_beta: float | None = 0.999, clamp: float | None = 256.0,
                  rgb_offset: tuple[float, float, float] | None = None, synthesis: str = "modulated",
-                 output_clamp: bool = False):
+                 output_clamp: bool = False, norm: str = "batch"):
         super().__init__()
         if synthesis not in ("modulated", "batchnorm"):
             raise VgtrajError(f"generator synthesis must be 'modulated' or 'batchnorm', got {synthesis!r}")
+        if norm not in NORMS:
+            raise VgtrajError(f"generator norm must be one of {sorted(NORMS)}, got {norm!r}")
         self.synthesis = synthesis
+        self.norm = norm
         self.output_clamp = output_clamp
         if height < 1 or width < 1:
             raise VgtrajError(f"generator size must be positive, got {height}x{width}")
@@ -232,10 +241,11 @@ class Generator(nn.Module):
         conv + BatchNorm + leaky-ReLU blocks on the same time and space plan, a linear 1×1 conv out."""
         h0, w0 = self.sizes[0]
         self.project = nn.Linear(w_dim, cin0 * h0 * w0)
-        self.project_norm = nn.BatchNorm3d(cin0)
-        self.temporal_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=3, size=targets.get(("T", k)))
+        norm = NORMS[self.norm]
+        self.project_norm = norm(cin0)
+        self.temporal_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=3, size=targets.get(("T", k)), norm=norm)
                                              for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
-        self.frame_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=1, size=targets.get(("F", k)))
+        self.frame_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=1, size=targets.get(("F", k)), norm=norm)
                                           for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
         self.to_rgb = nn.Conv3d(fch[-1], 3, (1, 1, 1))
         with torch.no_grad():  # start from the background colour, as rgb_offset does for the modulated head

@@ -141,6 +141,51 @@ class ModConv3d(nn.Module):
         return activate(y, self.activation)
 
 
+class GroupWhitening(nn.Module):
+    """BatchNorm that also decorrelates channels: each group of ``group`` channels is whitened over batch,
+    time and space by ``iterations`` Newton-Schulz steps towards the inverse square root of its covariance
+    (IterNorm, Huang et al. 2019; few steps whiten the strong directions fully and the weakest partly),
+    then scaled and shifted per channel as BatchNorm is. Per-channel BatchNorm only fixes each channel's
+    variance, so channels can all come to carry the same signal: in the demo's G every temporal block's
+    sample variation fell to one or two directions within 50 iterations (docs/learning.md). In eval mode
+    the running mean and whitening matrix make it a fixed affine map, as BatchNorm's running statistics do,
+    so clips do not depend on their batch and chunked synthesis stays exact."""
+
+    def __init__(self, channels: int, group: int = 16, iterations: int = 5, momentum: float = 0.1,
+                 eps: float = 1e-5):
+        super().__init__()
+        self.group = math.gcd(channels, group)
+        self.iterations, self.momentum, self.eps = iterations, momentum, eps
+        groups = channels // self.group
+        self.weight = nn.Parameter(torch.ones(channels))
+        self.bias = nn.Parameter(torch.zeros(channels))
+        self.register_buffer("running_mean", torch.zeros(groups, self.group, 1))
+        self.register_buffer("running_whitening", torch.eye(self.group).repeat(groups, 1, 1))
+
+    def _whitening(self, centred: torch.Tensor) -> torch.Tensor:
+        eye = torch.eye(self.group, dtype=centred.dtype, device=centred.device)
+        cov = centred @ centred.transpose(1, 2) / centred.shape[2] + self.eps * eye
+        trace = cov.diagonal(dim1=1, dim2=2).sum(1)[:, None, None]
+        p, normed = eye.expand_as(cov), cov / trace  # eigenvalues in (0, 1]: the iteration converges
+        for _ in range(self.iterations):
+            p = 1.5 * p - 0.5 * p @ p @ p @ normed
+        return p / trace.sqrt()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, c, t, h, w = x.shape
+        f = x.transpose(0, 1).reshape(c // self.group, self.group, -1)
+        if self.training:
+            mean = f.mean(2, keepdim=True)
+            whitening = self._whitening(f - mean)
+            with torch.no_grad():
+                self.running_mean.lerp_(mean, self.momentum)
+                self.running_whitening.lerp_(whitening, self.momentum)
+        else:
+            mean, whitening = self.running_mean, self.running_whitening
+        y = (whitening @ (f - mean)).reshape(c, b, t, h, w).transpose(0, 1)
+        return y * self.weight[:, None, None, None] + self.bias[:, None, None, None]
+
+
 def lowpass_fir(taps: int, cutoff: float, window="hann") -> np.ndarray:
     """Windowed-sinc low-pass, ``cutoff`` in cycles per sample (0 < cutoff < 0.5), unit DC gain."""
     return signal.firwin(taps, cutoff * 2.0, window=window).astype(np.float64)
