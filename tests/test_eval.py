@@ -224,8 +224,8 @@ def test_training_report_plots_the_logged_evaluations(tmp_path, capsys):
     assert "id='learning-curves'" in html and html.count("data:image/png;base64,") == 1
     assert "<td>eval/mean_jsd</td><td>300</td><td>0.400</td>" in html
     assert "id='g-dynamics'" not in html  # no dynamics/* columns: no figure for them
-    lines[0] += ",dynamics/g_step_l1,dynamics/say/t0,dynamics/say/f0"
-    lines[1:] = [line + ",0.05,0.01,0.02" for line in lines[1:]]
+    lines[0] += ",dynamics/g_step_l1,dynamics/say/t0,dynamics/say/f0,dynamics/rank/t0,dynamics/rank/f0"
+    lines[1:] = [line + ",0.05,0.01,0.02,3.5,8.0" for line in lines[1:]]
     (tmp_path / "metrics.csv").write_text("\n".join(lines) + "\n")
     assert main(["report", str(tmp_path)]) == 0
     html = (tmp_path / "report.html").read_text()

@@ -186,8 +186,20 @@ def test_lr_decay_falls_linearly_to_zero_at_max_steps(run, tmp_path):
     assert abs(g["lr"] - h["lr_g"] * 0.25) < 1e-12 and abs(d["lr"] - h["lr_d"] * c * 0.25) < 1e-12  # last step: 3
 
 
+def test_sample_variation_rank_counts_the_directions_samples_differ_along():
+    """Eight channels that differ between samples by one shared signal read 1, eight independent ones
+    about 8; a pattern every sample shares, however strong, is no variation."""
+    from vgtraj.training.module import sample_variation_rank
+
+    gen = torch.Generator().manual_seed(0)
+    shared = 10.0 * torch.randn(1, 8, 4, 6, 6, generator=gen)  # the same in every sample
+    one = torch.randn(16, 1, 4, 6, 6, generator=gen) * torch.randn(1, 8, 1, 1, 1, generator=gen)
+    assert float(sample_variation_rank(shared + one)) == pytest.approx(1.0, abs=1e-3)
+    assert float(sample_variation_rank(shared + torch.randn(16, 8, 4, 6, 6, generator=gen))) > 7
+
+
 def test_dynamics_are_logged_and_measuring_them_changes_nothing(run, tmp_path):
-    """G's step, drift and each block's say are logged at every logging step (every step in the tiny run);
+    """G's step, drift and each block's say and rank are logged at every logging step (every step in the tiny run);
     a run that logs them at none of its steps ends with the same weights and statistics, so the
     measurement is free of side effects (G's BatchNorm buffers are put back, no gradient is left)."""
     import csv
@@ -203,6 +215,9 @@ def test_dynamics_are_logged_and_measuring_them_changes_nothing(run, tmp_path):
     say = [f"dynamics/say/t{k}" for k in range(len(G.temporal_blocks))]
     say += [f"dynamics/say/f{k}" for k in range(len(G.frame_blocks))]
     assert all(float(r[key]) > 0 for r in rows for key in say)  # every block of G has its say logged
+    channels = [b.conv1.weight.shape[0] for b in [*G.temporal_blocks, *G.frame_blocks]]
+    for key, c in zip(say, channels):  # ... and the directions its output varies along, 1 to its channels
+        assert all(1.0 <= float(r[key.replace("/say/", "/rank/")]) <= c + 1e-3 for r in rows), key
     root = tmp_path / "quiet"
     run_train(tiny_train_args(run.parent / "shards", root, max_steps=4,
                               extra=["--trainer.log_every_n_steps", "1000"]))

@@ -217,22 +217,25 @@ def _twin_curves(ax, curves: dict, lines, ylabel: str) -> None:
 
 def dynamics_curves(curves: dict, stem: Path) -> dict[str, Path]:
     """How G moves against the iteration (``dynamics/*`` of metrics.csv): its step and drift beside the
-    spread of real clips, and each block's say in its clips on a log scale (a block whose say falls by
-    orders of magnitude no longer shapes the samples)."""
-    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8))
+    spread of real clips; each block's say in its clips on a log scale (a block whose say falls by
+    orders of magnitude no longer shapes the samples); and along how many directions each block's output
+    still varies between samples (near 1: every sample carries the same few features)."""
+    fig, axes = plt.subplots(1, 3, figsize=(18, 3.8))
     for key, style in (("dynamics/g_step_l1", "-"), ("dynamics/g_drift_l1", "-"), ("dynamics/real_spread_l1", "--")):
         if key in curves:
             axes[0].plot(*curves[key], style, label=key.split("/")[-1])
     axes[0].set_title("G's step and drift, pixels in [-1, 1] (dashed: two real clips apart)", fontsize=9)
-    say = sorted(k for k in curves if k.startswith("dynamics/say/"))
-    temporal = [k for k in say if k.split("/")[-1].startswith("t")]
-    frame = [k for k in say if k not in temporal]
-    for group, cmap in ((temporal, plt.cm.Blues), (frame, plt.cm.Oranges)):
-        for i, key in enumerate(group):
-            axes[1].plot(*curves[key], color=cmap(0.4 + 0.6 * i / max(1, len(group) - 1)), label=key.split("/")[-1])
-    if say:
-        axes[1].set_yscale("log")
-    axes[1].set_title("each block's say in G's clips (t: temporal, coarsest first; f: per-frame)", fontsize=9)
+    for ax, kind, title in ((axes[1], "say", "each block's say in G's clips"),
+                            (axes[2], "rank", "directions of sample variation in each block's output")):
+        keys = sorted(k for k in curves if k.startswith(f"dynamics/{kind}/"))
+        temporal = [k for k in keys if k.split("/")[-1].startswith("t")]
+        frame = [k for k in keys if k not in temporal]
+        for group, cmap in ((temporal, plt.cm.Blues), (frame, plt.cm.Oranges)):
+            for i, key in enumerate(group):
+                ax.plot(*curves[key], color=cmap(0.4 + 0.6 * i / max(1, len(group) - 1)), label=key.split("/")[-1])
+        if keys:
+            ax.set_yscale("log")
+        ax.set_title(f"{title} (t: temporal, coarsest first; f: per-frame)", fontsize=9)
     for ax in axes:
         ax.set_xlabel("iteration")
         if ax.get_legend_handles_labels()[0]:

@@ -88,6 +88,14 @@ def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor, pool: int = 1) ->
     return 1.0 / (halves_l1(video) / halves_l1(z) + 1e-5)
 
 
+def sample_variation_rank(x: torch.Tensor) -> torch.Tensor:
+    """Participation ratio of the channel covariance of ``x`` [B, C, ...] once each position's batch mean is
+    taken out: how many directions of its channels carry what differs between samples (1 to C)."""
+    f = (x.float() - x.float().mean(dim=0, keepdim=True)).transpose(0, 1).flatten(1)
+    eig = torch.linalg.eigvalsh(f @ f.T / f.shape[1]).clamp(min=0)
+    return eig.sum().square() / eig.square().sum().clamp(min=1e-30)
+
+
 def step_seed(seed: int, rank: int, iteration: int) -> int:
     return ((seed * 1_000_003 + rank) * 1_000_003 + iteration) % (2**63 - 1)
 
@@ -257,12 +265,26 @@ class VideoGAN(L.LightningModule):
         norm. In the demo the blocks on the coarsest grids, where w first becomes a layout, lose 13-20x of
         it within 25 iterations while the frame blocks keep theirs (docs/learning.md).
         ``torch.autograd.grad`` leaves ``.grad`` alone and G's buffers are put back, so measuring changes
-        nothing in the run."""
+        nothing in the run. ``dynamics/rank/<block>``: along how many directions of its channels the block's
+        output varies from clip to clip (``sample_variation_rank``); under per-channel BatchNorm the demo's
+        temporal blocks fall from 23-48 to 2-4 within 25 iterations (docs/learning.md)."""
         blocks = [(f"t{k}", b) for k, b in enumerate(self.G.temporal_blocks)]
         blocks += [(f"f{k}", b) for k, b in enumerate(self.G.frame_blocks)]
         weights = [w for _, b in blocks for w in (b.conv0.weight, b.conv1.weight)]
+        outputs = {}
+
+        def keep(name):
+            def hook(module, inputs, output):  # returns None: the block's output goes on unchanged
+                outputs[name] = output.detach()
+            return hook
+
+        hooks = [b.register_forward_hook(keep(name)) for name, b in blocks]
         with self._buffers_put_back(), torch.enable_grad():
-            video = self.G(self._drift_z).float()
+            try:
+                video = self.G(self._drift_z).float()
+            finally:
+                for hook in hooks:
+                    hook.remove()
             if self._readout is None or self._readout.shape != video.shape:
                 fixed = torch.Generator(device=self.device).manual_seed(
                     step_seed(self.hparams.seed, self.global_rank, -2))
@@ -273,6 +295,7 @@ class VideoGAN(L.LightningModule):
             for k, (name, _) in enumerate(blocks):
                 g, w = grads[2 * k: 2 * k + 2], weights[2 * k: 2 * k + 2]
                 say[f"dynamics/say/{name}"] = torch.sqrt(sum(x.square().sum() for x in g) / sum(x.square().sum() for x in w))
+                say[f"dynamics/rank/{name}"] = sample_variation_rank(outputs[name])
         return video.detach(), say
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
