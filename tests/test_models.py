@@ -186,10 +186,11 @@ def test_group_whitening_keeps_apart_channels_that_batchnorm_leaves_carrying_one
     assert _participation_ratio(together) > 8
 
 
-@pytest.mark.parametrize("chunk", [32, 1000])
-def test_whitened_synthesis_is_batch_independent_and_chunks_exactly(chunk):
-    G = tiny_generator(synthesis="batchnorm", norm="whiten")
-    assert sum(type(m).__name__ == "GroupWhitening" for m in G.modules()) == 1 + 2 * 10
+@pytest.mark.parametrize("norm,whitened,chunk", [("whiten", 1 + 2 * 10, 32), ("whiten", 1 + 2 * 10, 1000),
+                                                  ("whiten_temporal", 1 + 2 * 6, 32)])
+def test_whitened_synthesis_is_batch_independent_and_chunks_exactly(norm, whitened, chunk):
+    G = tiny_generator(synthesis="batchnorm", norm=norm)
+    assert sum(type(m).__name__ == "GroupWhitening" for m in G.modules()) == whitened
     z = noise(G, 3, 70, 4)
     with torch.no_grad():
         full = G(z)

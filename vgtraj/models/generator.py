@@ -53,7 +53,9 @@ from vgtraj.models.layers import (
 )
 from vgtraj.models.noise import TemporalNoise
 
-NORMS = {"batch": nn.BatchNorm3d, "whiten": GroupWhitening}  # the batchnorm synthesis's normalisations
+# the batchnorm synthesis's normalisations: (input projection and temporal blocks, per-frame blocks)
+NORMS = {"batch": (nn.BatchNorm3d, nn.BatchNorm3d), "whiten": (GroupWhitening, GroupWhitening),
+         "whiten_temporal": (GroupWhitening, nn.BatchNorm3d)}
 Range = tuple[int, int]  # inclusive first and last position, in output frames
 SQRT_HALF = 1 / math.sqrt(2)
 
@@ -159,8 +161,9 @@ class Generator(nn.Module):
     noise padding is about the longest period). ``temporal_channels``/``frame_channels`` are the
     full-width output channels of the temporal and per-frame blocks, scaled by ``width_mult``;
     ``temporal_up``/``frame_up`` name the blocks that double space (the reference's T1, T3, F0, F2).
-    ``norm`` (``batchnorm`` synthesis only): ``batch``, per-channel BatchNorm, or ``whiten``, which also
-    decorrelates channels (``GroupWhitening``).
+    ``norm`` (``batchnorm`` synthesis only): ``batch``, per-channel BatchNorm; ``whiten``, which also
+    decorrelates channels (``GroupWhitening``); or ``whiten_temporal``, whitening up to the last temporal
+    block and BatchNorm in the per-frame blocks (docs/learning.md has the three measured on the demo).
     ``output_clamp`` clips the clips to the pixel range [-1, 1] on the way out but passes gradients
     through as if it did not: real clips never leave that range, so without it D can tell a fake by a
     pixel a little past white, and G has to hold the background exactly at the edge.
@@ -241,11 +244,12 @@ class Generator(nn.Module):
         conv + BatchNorm + leaky-ReLU blocks on the same time and space plan, a linear 1×1 conv out."""
         h0, w0 = self.sizes[0]
         self.project = nn.Linear(w_dim, cin0 * h0 * w0)
-        norm = NORMS[self.norm]
-        self.project_norm = norm(cin0)
-        self.temporal_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=3, size=targets.get(("T", k)), norm=norm)
-                                             for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
-        self.frame_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=1, size=targets.get(("F", k)), norm=norm)
+        temporal_norm, frame_norm = NORMS[self.norm]
+        self.project_norm = temporal_norm(cin0)
+        self.temporal_blocks = nn.ModuleList(
+            PlainBlock(a, b, w_dim, kt=3, size=targets.get(("T", k)), norm=temporal_norm)
+            for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
+        self.frame_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=1, size=targets.get(("F", k)), norm=frame_norm)
                                           for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
         self.to_rgb = nn.Conv3d(fch[-1], 3, (1, 1, 1))
         with torch.no_grad():  # start from the background colour, as rgb_offset does for the modulated head
