@@ -85,6 +85,9 @@ def cases(marker):
         "a generator option that is not YAML": (  # read as YAML since the CLI stores strings: must not escape
             lambda: _saved(_checkpoint(dict(HPARAMS, generator={"w_dim": "{bad: ["}))),
             "hyper-parameters do not describe a vgtraj generator"),
+        "a normalisation the generator does not have": (
+            lambda: _saved(_checkpoint(dict(HPARAMS, generator={"synthesis": "batchnorm", "norm": "evil"}))),
+            "hyper-parameters do not describe a vgtraj generator"),
         "weights replaced by strings": (lambda: _saved({**_checkpoint(), "state_dict": {
             k: "x" for k in _checkpoint()["state_dict"]}}), "G_ema weights do not fit"),
     }

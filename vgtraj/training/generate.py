@@ -60,7 +60,8 @@ def fitting_weights(path, ckpt: dict, prefix: str, build, what: str) -> dict:
     try:
         with torch.device("meta"):
             wanted = {k: tuple(v.shape) for k, v in build().state_dict().items()}
-    except (TypeError, KeyError, ValueError, AttributeError, RuntimeError) as exc:
+    except (TypeError, KeyError, ValueError, AttributeError, RuntimeError, VgtrajError) as exc:
+        # VgtrajError: a constructor's own check (an unknown synthesis or norm) is still the file's fault
         raise InputError(path, f"hyper-parameters do not describe a vgtraj {what}: {exc}") from None
     stored = {k: tuple(v.shape) for k, v in state.items() if isinstance(v, torch.Tensor)}
     if stored != wanted:
