@@ -266,8 +266,9 @@ class VideoGAN(L.LightningModule):
         it within 25 iterations while the frame blocks keep theirs (docs/learning.md).
         ``torch.autograd.grad`` leaves ``.grad`` alone and G's buffers are put back, so measuring changes
         nothing in the run. ``dynamics/rank/<block>``: along how many directions of its channels the block's
-        output varies from clip to clip (``sample_variation_rank``); under per-channel BatchNorm the demo's
-        temporal blocks fall from 23-48 to 2-4 within 25 iterations (docs/learning.md)."""
+        output varies from clip to clip (``sample_variation_rank``); in the demo the temporal blocks after the
+        first fall from 23-41 directions at initialisation to 3-9 at iteration 25 and 1.3-4 at 750, every
+        sample drawn from the same few features (docs/learning.md)."""
         blocks = [(f"t{k}", b) for k, b in enumerate(self.G.temporal_blocks)]
         blocks += [(f"f{k}", b) for k, b in enumerate(self.G.frame_blocks)]
         weights = [w for _, b in blocks for w in (b.conv0.weight, b.conv1.weight)]
