@@ -29,9 +29,10 @@ Measures (the palette is the clip meta's, else the paper's):
   participation ratio (sum of eigenvalues squared over the sum of their squares) of the Gram matrix of the
   mean-removed clips, at most ``rank_clips`` of them (evenly spaced; at most ``rank_clips - 1``, 0 for
   identical clips). ``diversity`` cannot see it: clips that all move the one layout about can differ by as
-  much L1 as real ones. The demo's real windows read about 5 over 16 clips; its G, whose features lose all
-  but one or two directions of sample variation on the coarse grids within 50 iterations, about 2
-  (docs/learning.md). Fewer clips read lower, so compare sets of the same size.
+  much L1 as real ones. The demo's real clips read 7.3 over 16 clips of different scenes (16 random
+  windows: 4.4-5.6); its samples, whose features keep one to four directions of sample variation on the
+  coarse grids from iteration 25 on, 1.4-2.1 (docs/learning.md). Fewer clips read lower, so compare
+  sets of the same size.
 * ``temporal_change``: share of pixels whose colour changes from one frame to the next by more than
   ``lane_tol`` in some channel: the motion a detector can see. ``temporal_l1`` cannot tell motion from
   shimmer: a generator whose agents stood still but whose whole canvas wavered by a few grey levels
