@@ -165,7 +165,13 @@ def _variation_rank(clips: np.ndarray, cfg: StructureConfig) -> float | None:
         return None
     sub = _picked(clips, cfg.rank_clips, cfg.max_pair_frames).astype(np.float64)
     sub -= sub.mean(axis=0)
-    eig = np.clip(np.linalg.eigvalsh(sub @ sub.T), 0.0, None)
+    return participation_ratio(np.linalg.eigvalsh(sub @ sub.T))
+
+
+def participation_ratio(eigenvalues) -> float:
+    """(sum of the eigenvalues)^2 / sum of their squares: how many directions carry a covariance's
+    variance (negative rounding noise clipped; 0 for no variance at all)."""
+    eig = np.clip(np.asarray(eigenvalues, np.float64), 0.0, None)
     return float(eig.sum() ** 2 / np.square(eig).sum()) if eig.sum() > 0 else 0.0
 
 

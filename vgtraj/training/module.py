@@ -88,12 +88,13 @@ def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor, pool: int = 1) ->
     return 1.0 / (halves_l1(video) / halves_l1(z) + 1e-5)
 
 
-def sample_variation_rank(x: torch.Tensor) -> torch.Tensor:
+def sample_variation_rank(x: torch.Tensor) -> float:
     """Participation ratio of the channel covariance of ``x`` [B, C, ...] once each position's batch mean is
     taken out: how many directions of its channels carry what differs between samples (1 to C)."""
+    from vgtraj.metrics.structure import participation_ratio
+
     f = (x.float() - x.float().mean(dim=0, keepdim=True)).transpose(0, 1).flatten(1)
-    eig = torch.linalg.eigvalsh(f @ f.T / f.shape[1]).clamp(min=0)
-    return eig.sum().square() / eig.square().sum().clamp(min=1e-30)
+    return participation_ratio(torch.linalg.eigvalsh(f @ f.T / f.shape[1]).cpu().numpy())
 
 
 def step_seed(seed: int, rank: int, iteration: int) -> int:
