@@ -150,3 +150,36 @@ def test_pooled_mode_seeking_counts_regions_not_speckle():
     regions[4:, :, :, :4, :4] += 0.5
     assert mode_seeking_penalty(speckled, z, pool=4) > 1000 * mode_seeking_penalty(regions, z, pool=4)
     assert mode_seeking_penalty(speckled, z) < mode_seeking_penalty(regions, z)  # pixels: speckle counts more
+
+
+def test_coverage_pulls_the_fake_nearest_each_real_clip_and_no_other():
+    """Each real clip pulls only the fake nearest to it, towards itself; a fake near no real is left alone,
+    and a batch whose fakes match its real clips costs nothing."""
+    from vgtraj.training.module import coverage_penalty
+
+    g = torch.Generator().manual_seed(0)
+    real = torch.rand(3, 3, 4, 8, 6, generator=g) * 2 - 1
+    assert coverage_penalty(real.clone(), real) == 0
+    fake = torch.cat([real[[2, 0]] + 0.05 * torch.randn(2, 3, 4, 8, 6, generator=g),  # near reals 2 and 0
+                      torch.full((2, 3, 4, 8, 6), 0.9)]).requires_grad_(True)  # near no real clip
+    coverage_penalty(fake, real).backward()
+    moved = fake.grad.abs().flatten(1).sum(dim=1)
+    assert moved[0] > 0 and moved[1] > 0 and moved[3] == 0  # the far fakes get no pull
+    step = -fake.grad
+    assert ((real[2] - fake[0]) * step[0]).sum() > 0  # towards the real clip it is nearest
+
+
+def test_grey_coverage_leaves_coloured_pixels_to_the_discriminator():
+    """coverage_grey: a fake that differs from its real clip only by an agent box in an agent colour costs
+    nothing; the same box in lane grey costs as much as plain coverage says."""
+    from vgtraj.training.module import coverage_penalty
+
+    real = torch.ones(1, 3, 4, 16, 10)  # white road
+    real[:, :, :, :, 4:6] = 200 / 127.5 - 1  # a grey lane
+    agent = torch.tensor([54, 95, 217]) / 127.5 - 1  # a renderer agent colour (chroma 0.64)
+    coloured, grey = real.clone(), real.clone()
+    coloured[:, :, :, 2:6, 1:3] = agent[None, :, None, None, None]
+    grey[:, :, :, 2:6, 1:3] = 200 / 127.5 - 1
+    assert coverage_penalty(coloured, real, grey_only=True) == 0
+    assert coverage_penalty(coloured, real) > 0
+    assert torch.isclose(coverage_penalty(grey, real, grey_only=True), coverage_penalty(grey, real))

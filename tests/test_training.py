@@ -340,3 +340,15 @@ def test_agent_negatives_score_the_real_batch_with_its_agents_painted_out_as_fak
     assert len(logged) == 2 and all(np.isfinite(float(v)) for v in logged)  # D's score of the negatives, each step
     with pytest.raises(VgtrajError, match="palette"):
         VideoGAN(raster={"height": 24, "width": 16, "fps": 10.0}, agent_negatives=0.5).setup("fit")
+
+
+def test_coverage_is_part_of_the_g_step_and_logged(run, tmp_path):
+    """model.coverage: G's loss gains the coverage pull (so G trains differently from the same seed without
+    it) and every step logs it."""
+    root = tmp_path / "coverage"
+    run_train(tiny_train_args(run.parent / "shards", root, max_steps=2,
+                              extra=["--model.coverage", "10", "--model.coverage_grey", "true"]))
+    base, covered = (weights(load_checkpoint(r / "checkpoints" / "iter-0000002.ckpt"), "G.") for r in (run, root))
+    assert any(not torch.equal(base[k], covered[k]) for k in base)
+    logged = [float(r["loss/coverage"]) for r in csv.DictReader(open(root / "metrics.csv")) if r.get("loss/coverage")]
+    assert len(logged) == 2 and all(np.isfinite(v) and v > 0 for v in logged)

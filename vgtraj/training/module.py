@@ -88,6 +88,29 @@ def mode_seeking_penalty(video: torch.Tensor, z: torch.Tensor, pool: int = 1) ->
     return 1.0 / (halves_l1(video) / halves_l1(z) + 1e-5)
 
 
+def _grey_weight(x: torch.Tensor) -> torch.Tensor:
+    """[B,1,T,H,W]: 1 where a pixel is grey (chroma below 0.15 in [-1, 1] pixels: road, lanes, ego), 0 where
+    it is coloured (above 0.25; every agent colour of the renderer is at least 0.225), linear between."""
+    x = x.detach()
+    chroma = (x.amax(dim=1, keepdim=True) - x.amin(dim=1, keepdim=True)) / 2
+    return (1 - (chroma - 0.15) / 0.1).clamp(0, 1)
+
+
+def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = False) -> torch.Tensor:
+    """IMLE-style coverage (Li & Malik 2018; beside a GAN, Yu et al. 2020's Inclusive GAN): each real clip
+    pulls the fake clip nearest to it (mean L1) towards itself. A GAN alone lets all samples sit in the mode
+    D lets pass; here every layout in the batch has a sample heading for it, and a fake near no real is
+    left to D. ``grey_only`` pulls only on pixels grey in both clips, leaving coloured ones (agents,
+    lights, which are never in the same place twice) to D; the nearest fake is still chosen by all pixels."""
+    real = real.detach()
+    distance = (fake[:, None] - real[None]).abs().flatten(2).mean(dim=2)  # [B_fake, B_real]
+    nearest = distance.detach().argmin(dim=0)
+    if not grey_only:
+        return distance[nearest, torch.arange(real.shape[0], device=real.device)].mean()
+    picked = fake[nearest]
+    return (_grey_weight(picked) * _grey_weight(real) * (picked - real).abs()).mean()
+
+
 def sample_variation_rank(x: torch.Tensor) -> float:
     """Participation ratio of the channel covariance of ``x`` [B, C, ...] once each position's batch mean is
     taken out: how many directions of its channels carry what differs between samples (1 to C)."""
@@ -140,6 +163,10 @@ class VideoGAN(L.LightningModule):
         agent_negative_specks: with ``agent_negatives``, also the same windows with every agent shrunk to
             a speck of this many pixels square (0 = off; ``erase_window``), half of the negatives then: what
             G draws for agents on CPU budgets, and never a real agent, so no bias.
+        coverage: weight of ``coverage_penalty`` in G's loss (0 = off): each real clip of the batch
+            pulls its nearest fake by L1, so the samples spread over the layouts instead of sharing one.
+        coverage_grey: the coverage pull counts only grey pixels (road, lanes, ego), so it never paints
+            out the agents D asks for (docs/learning.md has both measured on the demo).
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -151,7 +178,7 @@ class VideoGAN(L.LightningModule):
                  blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
                  mode_seeking: float = 0.0, mode_seeking_pool: int = 1, d_steps: int = 1,
                  lookahead_k: int = 0, lookahead_alpha: float = 0.5, agent_negatives: float = 0.0,
-                 agent_negative_specks: int = 0):
+                 agent_negative_specks: int = 0, coverage: float = 0.0, coverage_grey: bool = False):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
@@ -346,6 +373,9 @@ class VideoGAN(L.LightningModule):
             loss_g = F.softplus(-logits_gen).mean()
             if h.mode_seeking > 0 and b >= 2:
                 loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z, h.mode_seeking_pool)
+            coverage = coverage_penalty(fake, real, h.coverage_grey) if h.coverage > 0 else None
+            if coverage is not None:
+                loss_g = loss_g + h.coverage * coverage
             opt_g.zero_grad(set_to_none=True)
             self.manual_backward(loss_g)
             opt_g.step()
@@ -368,6 +398,8 @@ class VideoGAN(L.LightningModule):
             metrics["scores/agents_erased"] = logits_negative.mean()
         if r1 is not None:
             metrics["loss/R1"] = r1
+        if coverage is not None:
+            metrics["loss/coverage"] = coverage.detach()
         self.log_dict(metrics, prog_bar=False, on_step=True, on_epoch=False)
         self.log("data/skipped_clips", float(self.skipped_clips), on_step=True, on_epoch=False,
                  reduce_fx="sum", sync_dist=True)
