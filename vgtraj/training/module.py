@@ -103,12 +103,11 @@ def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = F
     left to D. ``grey_only`` pulls only on pixels grey in both clips, leaving coloured ones (agents,
     lights, which are never in the same place twice) to D; the nearest fake is still chosen by all pixels."""
     real = real.detach()
-    distance = (fake[:, None] - real[None]).abs().flatten(2).mean(dim=2)  # [B_fake, B_real]
-    nearest = distance.detach().argmin(dim=0)
-    if not grey_only:
-        return distance[nearest, torch.arange(real.shape[0], device=real.device)].mean()
+    with torch.no_grad():  # the choice needs no gradient, and all pairs at once would hold B² clips in the graph
+        nearest = torch.cdist(fake.flatten(1).float(), real.flatten(1).float(), p=1).argmin(dim=0)
     picked = fake[nearest]
-    return (_grey_weight(picked) * _grey_weight(real) * (picked - real).abs()).mean()
+    pull = (picked - real).abs()
+    return (_grey_weight(picked) * _grey_weight(real) * pull).mean() if grey_only else pull.mean()
 
 
 def sample_variation_rank(x: torch.Tensor) -> float:
