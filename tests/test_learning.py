@@ -169,6 +169,29 @@ def test_coverage_pulls_the_fake_nearest_each_real_clip_and_no_other():
     assert ((real[2] - fake[0]) * step[0]).sum() > 0  # towards the real clip it is nearest
 
 
+def test_assignment_coverage_pulls_every_fake_towards_a_real_clip_of_its_own():
+    """coverage_match assignment: the fake that no real clip is nearest to is pulled too, towards the one
+    real clip the others leave it; a batch whose fakes are the real clips in another order costs nothing."""
+    from vgtraj.errors import VgtrajError
+    from vgtraj.training.module import coverage_penalty
+
+    g = torch.Generator().manual_seed(0)
+    real = torch.rand(3, 3, 4, 8, 6, generator=g) * 2 - 1
+    assert coverage_penalty(real[[2, 0, 1]].clone(), real, match="assignment") == 0
+    fake = torch.cat([real[[2, 0]] + 0.05 * torch.randn(2, 3, 4, 8, 6, generator=g),  # near reals 2 and 0
+                      torch.full((1, 3, 4, 8, 6), 0.9)]).requires_grad_(True)  # far from every real clip
+    # real 1 is nearer to one of the first two fakes than to the far one, so the nearest rule skips it
+    nearest = torch.cdist(fake.detach().flatten(1), real.flatten(1), p=1).argmin(dim=0)
+    assert 2 not in nearest.tolist()
+    coverage_penalty(fake, real, match="assignment").backward()
+    step = -fake.grad
+    assert (step.abs().flatten(1).sum(dim=1) > 0).all()  # every fake is pulled
+    for f, r in ((0, 2), (1, 0), (2, 1)):  # each towards its own real clip
+        assert ((real[r] - fake[f]) * step[f]).sum() > 0
+    with pytest.raises(VgtrajError, match="coverage match"):
+        coverage_penalty(fake, real, match="closest")
+
+
 def test_grey_coverage_leaves_coloured_pixels_to_the_discriminator():
     """coverage_grey: a fake that differs from its real clip only by an agent box in an agent colour costs
     nothing; the same box in lane grey costs as much as plain coverage says."""

@@ -96,18 +96,37 @@ def _grey_weight(x: torch.Tensor) -> torch.Tensor:
     return (1 - (chroma - 0.15) / 0.1).clamp(0, 1)
 
 
-def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = False) -> torch.Tensor:
-    """IMLE-style coverage (Li & Malik 2018; beside a GAN, Yu et al. 2020's Inclusive GAN): each real clip
-    pulls the fake clip nearest to it (mean L1) towards itself. A GAN alone lets all samples sit in the mode
-    D lets pass; here every layout in the batch has a sample heading for it, and a fake near no real is
-    left to D. ``grey_only`` pulls only on pixels grey in both clips, leaving coloured ones (agents,
-    lights, which are never in the same place twice) to D; the nearest fake is still chosen by all pixels."""
+COVERAGE_MATCHES = ("nearest", "assignment")
+
+
+def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = False,
+                     match: str = "nearest") -> torch.Tensor:
+    """IMLE-style coverage (Li & Malik 2018; beside a GAN, Yu et al. 2020's Inclusive GAN): real clips pull
+    fake clips (mean L1) towards themselves. A GAN alone lets all samples sit in the mode D lets pass; here
+    every layout in the batch has a sample heading for it.
+
+    ``match`` says which fake each real clip pulls: ``nearest``, the fake nearest to it (IMLE's rule; a
+    fake near no real is left to D, and several reals may share one fake); ``assignment``, a one-to-one
+    matching of least total distance (``scipy.optimize.linear_sum_assignment``), so every fake is pulled
+    by a real of its own and none is left to drift (on the demo the fakes no real picked were the junk
+    samples, docs/learning.md). ``grey_only`` pulls only on pixels grey in both clips, leaving coloured
+    ones (agents, lights) to D; the match is still made on all pixels."""
+    if match not in COVERAGE_MATCHES:
+        raise VgtrajError(f"coverage match must be one of {COVERAGE_MATCHES}, got {match!r}")
     real = real.detach()
     with torch.no_grad():  # the choice needs no gradient, and all pairs at once would hold B² clips in the graph
-        nearest = torch.cdist(fake.flatten(1).float(), real.flatten(1).float(), p=1).argmin(dim=0)
-    picked = fake[nearest]
-    pull = (picked - real).abs()
-    return (_grey_weight(picked) * _grey_weight(real) * pull).mean() if grey_only else pull.mean()
+        dist = torch.cdist(fake.flatten(1).float(), real.flatten(1).float(), p=1)
+        if match == "assignment":
+            from scipy.optimize import linear_sum_assignment
+
+            fakes, reals = (torch.as_tensor(i, device=fake.device) for i in linear_sum_assignment(dist.cpu().numpy()))
+            order = reals.argsort()  # pairs in real-clip order, as the nearest rule lists them
+            fakes, reals = fakes[order], reals[order]
+        else:
+            fakes, reals = dist.argmin(dim=0), torch.arange(real.shape[0], device=fake.device)
+    picked, target = fake[fakes], real[reals]
+    pull = (picked - target).abs()
+    return (_grey_weight(picked) * _grey_weight(target) * pull).mean() if grey_only else pull.mean()
 
 
 def sample_variation_rank(x: torch.Tensor) -> float:
@@ -166,6 +185,8 @@ class VideoGAN(L.LightningModule):
             pulls its nearest fake by L1, so the samples spread over the layouts instead of sharing one.
         coverage_grey: the coverage pull counts only grey pixels (road, lanes, ego), so it never paints
             out the agents D asks for (docs/learning.md has both measured on the demo).
+        coverage_match: which fake each real clip pulls (``coverage_penalty``): ``nearest`` (IMLE's
+            rule) or ``assignment`` (one-to-one, every fake pulled by one real).
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -177,7 +198,8 @@ class VideoGAN(L.LightningModule):
                  blur_sigma: float = 0.0, blur_fade_kimg: float = 0.0, lr_decay: bool = False, seed: int = 0,
                  mode_seeking: float = 0.0, mode_seeking_pool: int = 1, d_steps: int = 1,
                  lookahead_k: int = 0, lookahead_alpha: float = 0.5, agent_negatives: float = 0.0,
-                 agent_negative_specks: int = 0, coverage: float = 0.0, coverage_grey: bool = False):
+                 agent_negative_specks: int = 0, coverage: float = 0.0, coverage_grey: bool = False,
+                 coverage_match: str = "nearest"):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
@@ -190,6 +212,8 @@ class VideoGAN(L.LightningModule):
         if agent_negatives < 0 or agent_negative_specks < 0:
             raise VgtrajError(f"model.agent_negatives and agent_negative_specks must be >= 0, got {agent_negatives} "
                               f"and {agent_negative_specks}")
+        if coverage_match not in COVERAGE_MATCHES:
+            raise VgtrajError(f"model.coverage_match must be one of {COVERAGE_MATCHES}, got {coverage_match!r}")
         if gen_frames < train_frames:
             raise VgtrajError(f"model.gen_frames ({gen_frames}) must be >= train_frames ({train_frames})")
         self.save_hyperparameters()
@@ -372,7 +396,7 @@ class VideoGAN(L.LightningModule):
             loss_g = F.softplus(-logits_gen).mean()
             if h.mode_seeking > 0 and b >= 2:
                 loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z, h.mode_seeking_pool)
-            coverage = coverage_penalty(fake, real, h.coverage_grey) if h.coverage > 0 else None
+            coverage = coverage_penalty(fake, real, h.coverage_grey, h.coverage_match) if h.coverage > 0 else None
             if coverage is not None:
                 loss_g = loss_g + h.coverage * coverage
             opt_g.zero_grad(set_to_none=True)
