@@ -13,6 +13,14 @@
 # that drew 0.93x / 1.30x / 0.44x the real agents per frame against 0.38x / 0.49x / 0.15x without, with
 # lane share 0.185 / 0.072 / 0.170 against 0.16 / 0.24 / 0.22 (docs/learning.md). The agents are still
 # specks (median 1.4 m^2, real 7.6): eval/structure/agent_area_m2 says so.
+# And a coverage pull (model.coverage 100, coverage_match assignment): every fake clip of the batch is
+# matched one-to-one to a real clip of least total L1 and pulled towards it, beside the GAN loss, so no
+# fake is left to drift into junk: over seeds 0/1/2 at 750 iterations, lanes 0.91x /
+# 0.89x / 0.81x of the real share, agents 0.57x / 0.77x / 1.60x, the ego in 1.00 / 1.00 / 0.96 of frames,
+# every sample a clean road scene, many with soft agent-coloured blobs ahead of and behind the ego in its
+# lane; without it lanes 0.56x / 0.39x / 0.60x and agents 1.11x / 0.76x / 0.20x (docs/learning.md,
+# session 22). The blobs are not yet crisp boxes, the samples vary little (variation_rank 1.4-2.4, real
+# 7.3) and change too little from frame to frame (temporal_l1 0.0013, real 0.008).
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
 #   vgtraj train --config demo --data.shards runs/demo/shards
@@ -35,6 +43,8 @@ model:
   ema_half_life_kimg: 0.5
   ema_rampup_kimg: 0.05
   agent_negatives: 0.5
+  coverage: 100
+  coverage_match: assignment
   generator: {filters_per_channel: 16, w_dim: 128, min_period: [8, 16], max_period: [64, 128],
               frame_channels: [128, 128, 128, 128], rgb_gain: 1.0,
               synthesis: batchnorm, output_clamp: true}
