@@ -181,8 +181,9 @@ class VideoGAN(L.LightningModule):
         agent_negative_specks: with ``agent_negatives``, also the same windows with every agent shrunk to
             a speck of this many pixels square (0 = off; ``erase_window``), half of the negatives then: what
             G draws for agents on CPU budgets, and never a real agent, so no bias.
-        coverage: weight of ``coverage_penalty`` in G's loss (0 = off): each real clip of the batch
-            pulls its nearest fake by L1, so the samples spread over the layouts instead of sharing one.
+        coverage: weight of ``coverage_penalty`` in G's loss (0 = off): real clips of the batch pull
+            fakes by L1 (which ones: ``coverage_match``), so the samples spread over the layouts instead of
+            sharing one.
         coverage_grey: the coverage pull counts only grey pixels (road, lanes, ego), so it never paints
             out the agents D asks for (docs/learning.md has both measured on the demo).
         coverage_match: which fake each real clip pulls (``coverage_penalty``): ``nearest`` (IMLE's
