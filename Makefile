@@ -47,7 +47,7 @@ train: $(STAMP) ## train PRESET (default demo) on DATA shards
 
 eval: $(STAMP) ## evaluate CKPT=path against the default data
 	@test -n "$(CKPT)" || { echo "usage: make eval CKPT=path/to/last.ckpt [DATA=shards]"; exit 2; }
-	$(BIN)/vgtraj eval --real $(DATA) --ckpt $(CKPT) --num 16 --out $(WORK)/eval
+	$(BIN)/vgtraj eval --real $(DATA) --ckpt $(CKPT) --num 64 --out $(WORK)/eval
 
 clean: ## remove build outputs and runs (keeps .venv)
 	rm -rf runs build *.egg-info .pytest_cache .ruff_cache wandb

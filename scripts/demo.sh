@@ -38,9 +38,9 @@ if [ ! -f "$WORK/train/DONE" ]; then
   touch "$WORK/train/DONE"
 fi
 
-step "generating 16 clips of 15 s with G_ema"
+step "generating 64 clips of 15 s with G_ema (agents come and go by clip: 16 read them with a standard error of ~0.2)"
 rm -rf "$WORK/generated"  # derived from the checkpoint and the seed: regenerate rather than mix runs
-$VG generate --ckpt "$CKPT" --num 16 --seconds 15 --out "$WORK/generated" --seed 0
+$VG generate --ckpt "$CKPT" --num 64 --seconds 15 --out "$WORK/generated" --seed 0
 $VG preview "$WORK/generated" --out "$WORK/generated_preview.gif" --clips 8 --scale 6
 
 step "extracting trajectories from real and generated clips"

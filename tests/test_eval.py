@@ -89,7 +89,13 @@ def test_eval_writes_metrics_plots_report_and_an_offline_wandb_run(shards, tmp_p
     # frozen clips have no motion, shuffled ones no smooth motion: their relative speeds are far off real
     for rung in ("frozen", "shuffled"):
         assert rungs[rung]["features"]["rel_speed"] > rungs["real (held out)"]["features"]["rel_speed"] + 0.1, rung
-    assert "Realism ladder" in (out / "summary.md").read_text() and "id='ladder'" in html
+    summary = (out / "summary.md").read_text()
+    assert "Realism ladder" in summary and "id='ladder'" in html
+    # the structural read of both sides, with standard errors and the ratio a reader checks
+    row = next(line for line in summary.splitlines() if line.startswith("| agents_per_frame |"))
+    ratio = gen_s["agents_per_frame"] / metrics["structure"]["real"]["agents_per_frame"]
+    assert row.count("±") == 2 and row.endswith(f"| {ratio:.2f} |")
+    assert "generated ÷ real" in html
     assert metrics["wandb"]["mode"] == "offline"
     media = next((out / "wandb").glob("offline-run-*")) / "files" / "media"
     assert len(list((media / "images" / "eval" / "figures").glob("*.png"))) == 3

@@ -45,6 +45,23 @@ def test_blank_noise_and_collapsed_sets_score_differently(real):
     assert frozen["temporal_change"] == 0 and stats["temporal_change"] > 0
 
 
+def test_standard_errors_are_those_of_the_per_clip_reads(real):
+    """agents_per_frame_se / lane_share_se: zero for copies of one clip, the spread of the per-clip reads
+    over the square root of the clip count otherwise, and None for a single clip."""
+    arr, meta, stats = real
+    copies = structural_stats(np.repeat(arr[:1], 4, 0), meta)
+    assert copies["agents_per_frame_se"] == 0 and copies["lane_share_se"] == 0
+    blank = np.full_like(arr[:1], 255)
+    mixed = structural_stats(np.concatenate([arr[:1], blank, arr[:1], blank]), meta)
+    one = structural_stats(arr[:1], meta)
+    # per-clip agents: a, 0, a, 0 -> mean a/2, sample std a/sqrt(3), standard error a/sqrt(12)
+    assert mixed["agents_per_frame"] == pytest.approx(one["agents_per_frame"] / 2)
+    assert mixed["agents_per_frame_se"] == pytest.approx(one["agents_per_frame"] / np.sqrt(12))
+    assert mixed["lane_share_se"] == pytest.approx(one["lane_share"] / np.sqrt(12))
+    assert one["agents_per_frame_se"] is None and one["lane_share_se"] is None
+    assert stats["agents_per_frame_se"] > 0
+
+
 def test_two_layouts_taking_turns_are_diverse_by_l1_but_vary_along_one_direction(real):
     """A set that alternates between two real clips keeps half the real set's clip-to-clip L1, but varies
     along one direction; the real clips, each its own scene, along several."""

@@ -46,7 +46,7 @@ def concat_columns(tables: list[dict]) -> dict[str, np.ndarray]:
     return {k: np.concatenate([np.asarray(t[k]) for t in tables]) for k in keys}
 
 
-STRUCTURE_CLIPS = 32
+STRUCTURE_CLIPS = 64  # the structural read of 16 clips left agents per frame a standard error of ~0.2
 
 
 def extract_clips(clips, label: str, num_previews: int = 8, progress: bool = True, kept: list | None = None,
@@ -159,9 +159,23 @@ def pdf_rows(pdfs: dict[str, dict]) -> list[list]:
     return rows
 
 
-STRUCTURE_KEYS = ("agents_per_frame", "agent_area_m2", "agent_patch_m2", "agent_patch_color_std", "ego_present",
-                  "lane_share", "lights_per_frame", "unknown_per_frame", "diversity", "variation_rank", "temporal_l1",
-                  "temporal_change")
+STRUCTURE_KEYS = ("agents_per_frame", "agents_per_frame_se", "agent_area_m2", "agent_patch_m2",
+                  "agent_patch_color_std", "ego_present", "lane_share", "lane_share_se", "lights_per_frame",
+                  "unknown_per_frame", "diversity", "variation_rank", "temporal_l1", "temporal_change")
+
+
+RATIO_KEYS = ("agents_per_frame", "agent_area_m2", "agent_patch_m2", "ego_present", "lane_share", "lights_per_frame",
+              "temporal_l1", "temporal_change", "variation_rank")
+
+
+def structure_rows(structure: dict) -> dict:
+    """The report's structure table: each side's read, and generated ÷ real where both have a level."""
+    rows = {side: values for side, values in structure.items() if values}
+    real, gen = structure.get("real") or {}, structure.get("generated") or {}
+    ratio = {k: gen[k] / real[k] for k in RATIO_KEYS if gen.get(k) is not None and real.get(k)}
+    if ratio:
+        rows["generated ÷ real"] = ratio
+    return rows
 
 
 def eval_scalars(result: dict) -> dict:
@@ -277,13 +291,14 @@ def evaluate(
     for label, gif in previews.items():
         if gif:
             atomic_write(out / f"preview_{label}.gif", gif)
-    atomic_write(out / "summary.md", summary_table(result, config) + "\n\n" + ladder_table(result) + "\n")
+    atomic_write(out / "summary.md", "\n\n".join((summary_table(result, config), ladder_table(result),
+                                                   structure_table(result))) + "\n")
     result["wandb"] = _log_run(result, pdfs, figures, out, wandb_mode, wandb_group, wandb_run)
     atomic_write(out / "metrics.json", json.dumps(result, indent=1, default=str))
     extra = {"Safety": result["safety"], "Object permanence": result["permanence"]}
     if any(result["structure"].values()):
-        extra = {"Structure (first clips of each side; diversity relative to real)":
-                 {k: v for k, v in result["structure"].items() if v}, **extra}
+        extra = {"Structure (first clips of each side; diversity relative to real; _se: standard error over clips)":
+                 structure_rows(result["structure"]), **extra}
     write_report(
         out / "report.html",
         title=title or f"vgtraj eval: {', '.join(gen_side.sources)[:120]}",
@@ -436,10 +451,38 @@ def print_summary(result: dict, config_path: str | None = None) -> None:
     print(summary_table(result, load_config(config_path)))
     print()
     print(ladder_table(result))
+    print()
+    print(structure_table(result))
     if result.get("compared_to"):
         c = result["compared_to"]
         print(f"\nmean JSD {result['mean_jsd']:.3f}, {c['mean_jsd_delta']:+.3f} against {c['path']}"
               + ("" if c["config_matches"] else " (different evaluation config: not comparable)"))
+
+
+STRUCTURE_SUMMARY = ("agents_per_frame", "agent_area_m2", "ego_present", "lane_share", "temporal_l1",
+                     "variation_rank")
+
+
+def structure_table(result: dict) -> str:
+    """Markdown: the structural read of both sides (± a standard error over clips) and their ratio."""
+    structure = result.get("structure") or {}
+    real, gen = structure.get("real"), structure.get("generated")
+    if not real or not gen:
+        return "Structure: not read (no frames kept)"
+
+    def cell(values: dict, key: str) -> str:
+        if values.get(key) is None:
+            return "–"
+        se = values.get(f"{key}_se")
+        return f"{values[key]:.3g}" + (f" ± {se:.2g}" if se is not None else "")
+
+    ratios = structure_rows(structure).get("generated ÷ real", {})
+    lines = [f"Structure ({real['clips']} real and {gen['clips']} generated clips; ± one standard error over clips):",
+             "", "| measure | real | generated | generated ÷ real |", "|---|---:|---:|---:|"]
+    for key in STRUCTURE_SUMMARY:
+        ratio = f"{ratios[key]:.2f}" if key in ratios else "–"
+        lines.append(f"| {key} | {cell(real, key)} | {cell(gen, key)} | {ratio} |")
+    return "\n".join(lines)
 
 
 def ladder_table(result: dict) -> str:

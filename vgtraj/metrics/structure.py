@@ -8,6 +8,10 @@ Measures (the palette is the clip meta's, else the paper's):
 
 * ``agents_per_frame``: flat-coloured box-shaped blobs per frame, the project's own detector
   (``vgtraj.extract.detect``, category ``agent``), read without the renderer's ``agent_colors`` hint.
+* ``agents_per_frame_se``, ``lane_share_se``: the standard error of those two over clips (the standard
+  deviation of the per-clip figure over the square root of the clip count; None for one clip). Agents come
+  and go by clip: at the demo's iteration 750, 16 generated clips read 0.32 agents per frame where 64 clips
+  of the same checkpoint read 0.29 and 0.50 over two noise seeds, each with a standard error of 0.07-0.10.
 * ``agent_area_m2``: the median area of those blobs (None without any). A count alone can be met by
   specks: at the demo's iteration 750 G's "agents" had a median of 1.4 m² (4 pixels) where the real
   clips' have 7.6 m², most of them cut by the frame's edge (docs/learning.md).
@@ -47,7 +51,8 @@ import numpy as np
 
 from vgtraj.errors import InputError
 
-KEYS = ("clips", "frames", "agents_per_frame", "agent_area_m2", "agent_patch_m2", "agent_patch_color_std", "ego_present", "lane_share", "background_share", "lights_per_frame",
+KEYS = ("clips", "frames", "agents_per_frame", "agents_per_frame_se", "agent_area_m2", "agent_patch_m2",
+        "agent_patch_color_std", "ego_present", "lane_share", "lane_share_se", "background_share", "lights_per_frame",
         "unknown_per_frame", "pairwise_l1", "temporal_l1", "temporal_change", "diversity", "variation_rank")
 
 
@@ -82,13 +87,14 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
     ppm = float(meta.get("ppm", det_cfg.default_ppm))
     px_area = 1.0 / (float(meta.get("ppm_along", ppm)) * float(meta.get("ppm_across", ppm)))
     counts = {AGENT: 0, LIGHT: 0, UNKNOWN: 0}
-    agent_areas, patch_px, patch_std = [], [], []
+    agent_areas, patch_px, patch_std, agents_of_clip = [], [], [], []
     ego_frames = 0
     for i in range(n):
         det = detect_clip(clips[i], meta, det_cfg, where=f"clip {i}")
         cat = det["category"]
         for c in counts:
             counts[c] += int(np.count_nonzero(cat == c))
+        agents_of_clip.append(np.count_nonzero(cat == AGENT) / t)
         agent_areas.append(det["area"][cat == AGENT])
         ego = (cat == EGO) & (det["area"] >= cfg.ego_area_m2[0]) & (det["area"] <= cfg.ego_area_m2[1]) & (
             det["rectangularity"] >= cfg.ego_min_rect) & (det["area"] >= 4 * px_area)
@@ -112,11 +118,18 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
         "agent_area_m2": float(np.median(np.concatenate(agent_areas))) if counts[AGENT] else None,
         "agent_patch_m2": float(np.median(patch_px)) * px_area if patch_px.size else None,
         "agent_patch_color_std": float(np.median(patch_std)) if patch_std.size else None,
-        "lane_share": float(near.mean()), "background_share": float(background.mean()), "lights_per_frame": counts[LIGHT] / frames,
+        "agents_per_frame_se": _standard_error(agents_of_clip),
+        "lane_share": float(near.mean()), "lane_share_se": _standard_error(near.mean(axis=(1, 2, 3))),
+        "background_share": float(background.mean()), "lights_per_frame": counts[LIGHT] / frames,
         "unknown_per_frame": counts[UNKNOWN] / frames, "pairwise_l1": pair, "temporal_l1": temporal,
         "temporal_change": changed,
         "diversity": diversity, "variation_rank": _variation_rank(clips, cfg),
     }
+
+
+def _standard_error(per_clip) -> float | None:
+    per_clip = np.asarray(per_clip, np.float64)
+    return float(per_clip.std(ddof=1) / np.sqrt(per_clip.size)) if per_clip.size > 1 else None
 
 
 def near_colour(clips: np.ndarray, colour: np.ndarray, tol: int) -> np.ndarray:
