@@ -186,6 +186,21 @@ def test_lr_decay_falls_linearly_to_zero_at_max_steps(run, tmp_path):
     assert abs(g["lr"] - h["lr_g"] * 0.25) < 1e-12 and abs(d["lr"] - h["lr_d"] * c * 0.25) < 1e-12  # last step: 3
 
 
+def test_coverage_weight_moves_linearly_to_coverage_end_at_max_steps(run, tmp_path):
+    """model.coverage_end: the weight on the coverage pull at iteration i is coverage + (end - coverage) x
+    i / max_steps, as logged; without a max_steps there is no end to reach, and training refuses."""
+    shards = run.parent / "shards"
+    root = tmp_path / "cover"
+    run_train(tiny_train_args(shards, root, max_steps=4, extra=["--model.coverage", "10", "--model.coverage_end",
+                                                                   "2", "--model.coverage_match", "assignment"]))
+    rows = list(csv.DictReader(open(root / "metrics.csv")))
+    weights = {int(r["step"]): float(r["loss/coverage_weight"]) for r in rows if r.get("loss/coverage_weight")}
+    assert weights == {0: 10.0, 1: 8.0, 2: 6.0, 3: 4.0}
+    with pytest.raises(VgtrajError, match="coverage_end needs trainer.max_steps"):
+        run_train(tiny_train_args(shards, tmp_path / "endless", max_steps=-1,
+                                  extra=["--model.coverage", "10", "--model.coverage_end", "2"]))
+
+
 def test_sample_variation_rank_counts_the_directions_samples_differ_along():
     """Eight channels that differ between samples by one shared signal read 1, eight independent ones
     about 8; a pattern every sample shares, however strong, is no variation."""

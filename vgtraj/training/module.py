@@ -188,6 +188,9 @@ class VideoGAN(L.LightningModule):
             out the agents D asks for (docs/learning.md has both measured on the demo).
         coverage_match: which fake each real clip pulls (``coverage_penalty``): ``nearest`` (IMLE's
             rule) or ``assignment`` (one-to-one, every fake pulled by one real).
+        coverage_end: the coverage weight at ``trainer.max_steps``, reached linearly from ``coverage`` (None:
+            the weight stays ``coverage``): the pull lays out the scenes early and leaves more of the end of
+            the run to D.
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -200,7 +203,7 @@ class VideoGAN(L.LightningModule):
                  mode_seeking: float = 0.0, mode_seeking_pool: int = 1, d_steps: int = 1,
                  lookahead_k: int = 0, lookahead_alpha: float = 0.5, agent_negatives: float = 0.0,
                  agent_negative_specks: int = 0, coverage: float = 0.0, coverage_grey: bool = False,
-                 coverage_match: str = "nearest"):
+                 coverage_match: str = "nearest", coverage_end: float | None = None):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
@@ -213,6 +216,8 @@ class VideoGAN(L.LightningModule):
         if agent_negatives < 0 or agent_negative_specks < 0:
             raise VgtrajError(f"model.agent_negatives and agent_negative_specks must be >= 0, got {agent_negatives} "
                               f"and {agent_negative_specks}")
+        if coverage < 0 or (coverage_end is not None and coverage_end < 0):
+            raise VgtrajError(f"model.coverage and coverage_end must be >= 0, got {coverage} and {coverage_end}")
         if coverage_match not in COVERAGE_MATCHES:
             raise VgtrajError(f"model.coverage_match must be one of {COVERAGE_MATCHES}, got {coverage_match!r}")
         if gen_frames < train_frames:
@@ -248,8 +253,19 @@ class VideoGAN(L.LightningModule):
             from vgtraj.training.separability import require_palette
 
             require_palette(self.raster, "the model's raster (data.raster)")
-        if self.hparams.lr_decay and self._trainer is not None and not (self.trainer.max_steps or 0) > 0:
-            raise VgtrajError("model.lr_decay needs trainer.max_steps (the iteration at which the rates reach 0)")
+        schedules = {"lr_decay": (self.hparams.lr_decay, "the rates reach 0"),
+                     "coverage_end": (self.hparams.coverage_end is not None, "the coverage weight reaches it")}
+        for flag, (used, what) in schedules.items():
+            if used and self._trainer is not None and not (self.trainer.max_steps or 0) > 0:
+                raise VgtrajError(f"model.{flag} needs trainer.max_steps (the iteration at which {what})")
+
+    def coverage_weight(self, iteration: int) -> float:
+        """``coverage`` at iteration 0, moving linearly to ``coverage_end`` at ``trainer.max_steps``."""
+        h = self.hparams
+        if h.coverage_end is None:
+            return float(h.coverage)
+        done = min(1.0, iteration / self.trainer.max_steps)
+        return float(h.coverage + (h.coverage_end - h.coverage) * done)
 
     def blur_now(self) -> float:
         """D-input blur σ at the current clip count (linear fade, see ``blur_sigma``)."""
@@ -397,9 +413,10 @@ class VideoGAN(L.LightningModule):
             loss_g = F.softplus(-logits_gen).mean()
             if h.mode_seeking > 0 and b >= 2:
                 loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z, h.mode_seeking_pool)
-            coverage = coverage_penalty(fake, real, h.coverage_grey, h.coverage_match) if h.coverage > 0 else None
+            coverage = (coverage_penalty(fake, real, h.coverage_grey, h.coverage_match)
+                        if max(h.coverage, h.coverage_end or 0.0) > 0 else None)
             if coverage is not None:
-                loss_g = loss_g + h.coverage * coverage
+                loss_g = loss_g + self.coverage_weight(iteration) * coverage
             opt_g.zero_grad(set_to_none=True)
             self.manual_backward(loss_g)
             opt_g.step()
@@ -424,6 +441,7 @@ class VideoGAN(L.LightningModule):
             metrics["loss/R1"] = r1
         if coverage is not None:
             metrics["loss/coverage"] = coverage.detach()
+            metrics["loss/coverage_weight"] = self.coverage_weight(iteration)
         self.log_dict(metrics, prog_bar=False, on_step=True, on_epoch=False)
         self.log("data/skipped_clips", float(self.skipped_clips), on_step=True, on_epoch=False,
                  reduce_fx="sum", sync_dist=True)
