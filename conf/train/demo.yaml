@@ -19,8 +19,13 @@
 # 0.89x / 0.81x of the real share, agents 0.57x / 0.77x / 1.60x, the ego in 1.00 / 1.00 / 0.96 of frames,
 # every sample a clean road scene, many with soft agent-coloured blobs ahead of and behind the ego in its
 # lane; without it lanes 0.56x / 0.39x / 0.60x and agents 1.11x / 0.76x / 0.20x (docs/learning.md,
-# session 22). The blobs are not yet crisp boxes, the samples vary little (variation_rank 1.4-2.4, real
-# 7.3) and change too little from frame to frame (temporal_l1 0.0013, real 0.008).
+# session 22). The weight falls linearly from 100 to 30 over the run (model.coverage_end 30): read as the
+# final report reads it (64 clips of 15 s, `vgtraj eval --num 64`), seeds 0/1/2 drew agents 0.66x / 1.21x /
+# 1.12x of the real clips' per frame, lanes 0.87x / 0.79x / 0.82x, variation_rank 5.4 / 6.2 / 4.4, mean JSD
+# 0.432 / 0.467 / 0.486, against 0.32x / 0.83x / 0.98x, 0.89x / 0.89x / 0.85x, 3.5 / 3.2 / 4.0 and 0.483 /
+# 0.471 / 0.473 at a constant 100, with more unknown blobs (0.5-1.3 per frame against 0.3-0.4) and the ego
+# in 0.87 of one seed's frames (docs/learning.md, session 23). The blobs are not yet crisp boxes (detected
+# agents 1.4 m^2, real 5.8) and change too little from frame to frame (temporal_l1 0.0013, real 0.008).
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
 #   vgtraj train --config demo --data.shards runs/demo/shards
@@ -45,6 +50,7 @@ model:
   agent_negatives: 0.5
   coverage: 100
   coverage_match: assignment
+  coverage_end: 30
   generator: {filters_per_channel: 16, w_dim: 128, min_period: [8, 16], max_period: [64, 128],
               frame_channels: [128, 128, 128, 128], rgb_gain: 1.0,
               synthesis: batchnorm, output_clamp: true}
