@@ -192,6 +192,23 @@ def test_assignment_coverage_pulls_every_fake_towards_a_real_clip_of_its_own():
         coverage_penalty(fake, real, match="closest")
 
 
+def test_time_mean_coverage_leaves_how_things_move_to_the_discriminator():
+    """coverage_time_mean: a fake that plays the real clip's frames in another order costs nothing (the
+    pull sets where things pass, not when); one whose bright box sits still elsewhere costs what plain
+    coverage of the means says."""
+    from vgtraj.training.module import coverage_penalty
+
+    real = -torch.ones(2, 3, 4, 8, 6)
+    for t in range(4):
+        real[0, :, t, 2 * t: 2 * t + 2, 1:3] = 1.0  # a box driving along the clip
+    reordered = real[:, :, [3, 1, 0, 2]].clone()
+    assert coverage_penalty(reordered, real, time_mean=True) == 0 < coverage_penalty(reordered, real)
+    still = -torch.ones_like(real[:1])
+    still[:, :, :, 0:2, 4:6] = 1.0  # one box, parked in the corner
+    expected = (real[:1].mean(dim=2) - still.mean(dim=2)).abs().mean()
+    assert torch.isclose(coverage_penalty(still, real[:1], time_mean=True), expected) and expected > 0
+
+
 def test_grey_coverage_leaves_coloured_pixels_to_the_discriminator():
     """coverage_grey: a fake that differs from its real clip only by an agent box in an agent colour costs
     nothing; the same box in lane grey costs as much as plain coverage says."""
