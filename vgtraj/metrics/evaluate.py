@@ -168,11 +168,16 @@ RATIO_KEYS = ("agents_per_frame", "agent_area_m2", "agent_patch_m2", "ego_presen
               "temporal_l1", "temporal_change", "variation_rank")
 
 
+def structure_ratios(structure: dict) -> dict:
+    """generated ÷ real for the ``RATIO_KEYS`` both sides have a level of (real nonzero)."""
+    real, gen = structure.get("real") or {}, structure.get("generated") or {}
+    return {k: gen[k] / real[k] for k in RATIO_KEYS if gen.get(k) is not None and real.get(k)}
+
+
 def structure_rows(structure: dict) -> dict:
     """The report's structure table: each side's read, and generated ÷ real where both have a level."""
     rows = {side: values for side, values in structure.items() if values}
-    real, gen = structure.get("real") or {}, structure.get("generated") or {}
-    ratio = {k: gen[k] / real[k] for k in RATIO_KEYS if gen.get(k) is not None and real.get(k)}
+    ratio = structure_ratios(structure)
     if ratio:
         rows["generated ÷ real"] = ratio
     return rows
@@ -476,7 +481,7 @@ def structure_table(result: dict) -> str:
         se = values.get(f"{key}_se")
         return f"{values[key]:.3g}" + (f" ± {se:.2g}" if se is not None else "")
 
-    ratios = structure_rows(structure).get("generated ÷ real", {})
+    ratios = structure_ratios(structure)
     lines = [f"Structure ({real['clips']} real and {gen['clips']} generated clips; ± one standard error over clips):",
              "", "| measure | real | generated | generated ÷ real |", "|---|---:|---:|---:|"]
     for key in STRUCTURE_SUMMARY:

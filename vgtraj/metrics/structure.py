@@ -10,8 +10,9 @@ Measures (the palette is the clip meta's, else the paper's):
   (``vgtraj.extract.detect``, category ``agent``), read without the renderer's ``agent_colors`` hint.
 * ``agents_per_frame_se``, ``lane_share_se``: the standard error of those two over clips (the standard
   deviation of the per-clip figure over the square root of the clip count; None for one clip). Agents come
-  and go by clip: at the demo's iteration 750, 16 generated clips read 0.32 agents per frame where 64 clips
-  of the same checkpoint read 0.29 and 0.50 over two noise seeds, each with a standard error of 0.07-0.10.
+  and go by clip: at the demo's iteration 750 (session 22), 16 generated clips of 15 s read 0.32 agents per
+  frame, 64 clips of the same checkpoint 0.29 ± 0.05, and five noise draws of 64 read 0.29-0.60 in their
+  first 32 frames, each with a standard error of 0.07-0.11 (docs/learning.md).
 * ``agent_area_m2``: the median area of those blobs (None without any). A count alone can be met by
   specks: at the demo's iteration 750 G's "agents" had a median of 1.4 m² (4 pixels) where the real
   clips' have 7.6 m², most of them cut by the frame's edge (docs/learning.md).
@@ -92,9 +93,10 @@ def structural_stats(clips_uint8, meta: dict | None = None, *, reference: dict |
     for i in range(n):
         det = detect_clip(clips[i], meta, det_cfg, where=f"clip {i}")
         cat = det["category"]
+        clip_counts = {c: int(np.count_nonzero(cat == c)) for c in counts}
         for c in counts:
-            counts[c] += int(np.count_nonzero(cat == c))
-        agents_of_clip.append(np.count_nonzero(cat == AGENT) / t)
+            counts[c] += clip_counts[c]
+        agents_of_clip.append(clip_counts[AGENT] / t)
         agent_areas.append(det["area"][cat == AGENT])
         ego = (cat == EGO) & (det["area"] >= cfg.ego_area_m2[0]) & (det["area"] <= cfg.ego_area_m2[1]) & (
             det["rectangularity"] >= cfg.ego_min_rect) & (det["area"] >= 4 * px_area)

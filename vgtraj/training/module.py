@@ -266,13 +266,17 @@ class VideoGAN(L.LightningModule):
             if used and self._trainer is not None and not (self.trainer.max_steps or 0) > 0:
                 raise VgtrajError(f"model.{flag} needs trainer.max_steps (the iteration at which {what})")
 
+    def run_fraction(self, iteration: int) -> float:
+        """How far ``iteration`` is through the run, 0 to 1 (``trainer.max_steps`` > 0: checked in setup):
+        the clock of the linear schedules (``lr_decay``, ``coverage_end``)."""
+        return min(1.0, iteration / self.trainer.max_steps)
+
     def coverage_weight(self, iteration: int) -> float:
         """``coverage`` at iteration 0, moving linearly to ``coverage_end`` at ``trainer.max_steps``."""
         h = self.hparams
         if h.coverage_end is None:
             return float(h.coverage)
-        done = min(1.0, iteration / self.trainer.max_steps)
-        return float(h.coverage + (h.coverage_end - h.coverage) * done)
+        return float(h.coverage + (h.coverage_end - h.coverage) * self.run_fraction(iteration))
 
     def blur_now(self) -> float:
         """D-input blur σ at the current clip count (linear fade, see ``blur_sigma``)."""
@@ -381,7 +385,7 @@ class VideoGAN(L.LightningModule):
         self.skipped_clips = int(checkpoint.get("vgtraj", {}).get("skipped_clips", 0))
 
     def _decay_lr(self, opt_g, opt_d, iteration: int) -> None:
-        factor = max(0.0, 1.0 - iteration / self.trainer.max_steps)  # max_steps > 0: checked in setup
+        factor = 1.0 - self.run_fraction(iteration)
         for opt in (opt_g, opt_d):  # the rate each group was built with, scaled (R1 correction kept)
             for group in opt.optimizer.param_groups:
                 group["lr"] = group.setdefault("initial_lr", group["lr"]) * factor
@@ -420,10 +424,11 @@ class VideoGAN(L.LightningModule):
             loss_g = F.softplus(-logits_gen).mean()
             if h.mode_seeking > 0 and b >= 2:
                 loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z, h.mode_seeking_pool)
+            coverage_weight = self.coverage_weight(iteration)
             coverage = (coverage_penalty(fake, real, h.coverage_grey, h.coverage_match, h.coverage_time_mean)
                         if max(h.coverage, h.coverage_end or 0.0) > 0 else None)
             if coverage is not None:
-                loss_g = loss_g + self.coverage_weight(iteration) * coverage
+                loss_g = loss_g + coverage_weight * coverage
             opt_g.zero_grad(set_to_none=True)
             self.manual_backward(loss_g)
             opt_g.step()
@@ -448,7 +453,7 @@ class VideoGAN(L.LightningModule):
             metrics["loss/R1"] = r1
         if coverage is not None:
             metrics["loss/coverage"] = coverage.detach()
-            metrics["loss/coverage_weight"] = self.coverage_weight(iteration)
+            metrics["loss/coverage_weight"] = coverage_weight
         self.log_dict(metrics, prog_bar=False, on_step=True, on_epoch=False)
         self.log("data/skipped_clips", float(self.skipped_clips), on_step=True, on_epoch=False,
                  reduce_fx="sum", sync_dist=True)
