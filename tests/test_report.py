@@ -92,3 +92,19 @@ def test_sweep_figure_plots_trials(tmp_path):
     ]
     paths = sweep_figure(rows, "raster_config", FEATURES, tmp_path / "sweep")
     assert paths["png"].stat().st_size > 0 and paths["svg"].exists()
+
+
+def test_learning_curves_carry_the_standard_errors_of_the_structural_read(tmp_path):
+    from vgtraj.report.plots import curve_with_errors, learning_curves
+
+    steps = np.array([250.0, 500.0, 750.0])
+    curves = {"eval/structure/agents_per_frame": (steps, np.array([0.2, 0.5, 0.9])),
+              "eval/structure/agents_per_frame_se": (np.array([250.0, 750.0]), np.array([0.05, 0.1])),
+              "eval/structure_real/agents_per_frame": (steps, np.full(3, 0.9)),
+              "eval/structure_real/agents_per_frame_se": (steps, np.full(3, 0.11)),
+              "eval/structure/lane_share": (steps, np.array([0.1, 0.2, 0.25]))}
+    _, values, errors = curve_with_errors(curves, "eval/structure/agents_per_frame")
+    np.testing.assert_array_equal(values, [0.2, 0.5, 0.9])
+    assert errors[0] == 0.05 and np.isnan(errors[1]) and errors[2] == 0.1  # matched by step, not by position
+    assert curve_with_errors(curves, "eval/structure/lane_share")[2] is None
+    assert learning_curves(curves, FEATURES, tmp_path / "curves")["png"].stat().st_size > 0

@@ -178,7 +178,8 @@ def write_training_report(run_dir, out: Path | None = None) -> Path:
         "better, a feature the samples never show counts as JSD 1. Structure: the samples' agents per frame, "
         "ego presence, lane-grey share and diversity (mean pairwise frame distance relative to the real "
         "clips'; collapse reads as 0) and variation rank (along how many directions the samples differ: one "
-        "layout moved about reads near 1); dashed lines are the real clips' values.</p>",
+        "layout moved about reads near 1); dashed lines are the real clips' values, bars and the bands about "
+        "them one standard error over clips.</p>",
         f"<h2>Learning curves</h2><img id='learning-curves' src='{data_uri(paths['png'].read_bytes(), 'image/png')}'>",
     ]
     moves = read_curves(csv_path, prefix="dynamics/")

@@ -146,9 +146,21 @@ CURVE_PANELS = {
 }
 
 
+def curve_with_errors(curves: dict, key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(steps, values, standard errors) of ``key``, the errors read from ``key + "_se"`` at the same steps
+    (NaN where a step has none; None without the column): a read of 16 clips is a draw, and the bars say
+    how far the next draw may land."""
+    steps, values = curves[key]
+    if f"{key}_se" not in curves:
+        return steps, values, None
+    se = dict(zip(*curves[f"{key}_se"]))
+    return steps, values, np.array([se.get(s, np.nan) for s in steps])
+
+
 def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
     """Evaluation scalars against the iteration: mean JSD (+ floor, features above it), each feature's JSD,
-    and the structural measures of the samples with the real clips' values as dashed lines."""
+    and the structural measures of the samples with the real clips' values as dashed lines; where the
+    read has standard errors (agents per frame, lane share), error bars and a band about the real line."""
     fig, axes = plt.subplots(1, 4, figsize=(19, 3.8))
     ax = axes[0]
     for key, style in (("eval/mean_jsd", "-o"), ("eval/mean_jsd_floor", "--")):
@@ -175,10 +187,14 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
         for i, name in enumerate(keys):
             color = f"C{i}"
             if f"eval/structure/{name}" in curves:
-                ax.plot(*curves[f"eval/structure/{name}"], "-o", color=color, label=name)
+                steps, values, errors = curve_with_errors(curves, f"eval/structure/{name}")
+                ax.errorbar(steps, values, yerr=errors, fmt="-o", color=color, capsize=2, label=name)
             real = curves.get(f"eval/structure_real/{name}")
             if real is not None and len(real[1]):
                 ax.axhline(real[1][-1], color=color, linestyle="--", linewidth=1)
+                real_se = curves.get(f"eval/structure_real/{name}_se")
+                if real_se is not None and len(real_se[1]):
+                    ax.axhspan(real[1][-1] - real_se[1][-1], real[1][-1] + real_se[1][-1], color=color, alpha=0.12)
             elif name == "diversity" and f"eval/structure/{name}" in curves:
                 ax.axhline(1.0, color=color, linestyle="--", linewidth=1)  # diversity is relative to real
         ax.set_title(title, fontsize=9)
