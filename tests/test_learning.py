@@ -209,29 +209,6 @@ def test_time_mean_coverage_leaves_how_things_move_to_the_discriminator():
     assert torch.isclose(coverage_penalty(still, real[:1], time_mean=True), expected) and expected > 0
 
 
-def test_grey_frames_hold_the_layout_in_every_frame_and_leave_agents_free():
-    """coverage_grey_frames: an agent box driving in another order costs nothing, as under time_mean alone;
-    lanes that swap places half way through, the same mean over time, cost nothing under time_mean alone
-    and more than 0 with grey_frames. Without time_mean the option is refused."""
-    from vgtraj.errors import VgtrajError
-    from vgtraj.training.module import VideoGAN, coverage_penalty
-
-    grey, agent = 200 / 127.5 - 1, torch.tensor([54, 95, 217]) / 127.5 - 1
-    real = torch.ones(1, 3, 4, 16, 10)  # white road
-    real[:, :, :2, :, 2], real[:, :, 2:, :, 7] = grey, grey  # a lane that moves over half way through
-    swapped = real.clone()
-    swapped[:, :, :2, :, 2], swapped[:, :, :2, :, 7], swapped[:, :, 2:, :, 2], swapped[:, :, 2:, :, 7] = 1, grey, grey, 1
-    driving, reordered = real.clone(), real.clone()
-    for t, s in enumerate([3, 1, 0, 2]):
-        driving[:, :, t, 3 * t: 3 * t + 3, 4:6] = agent[:, None, None]
-        reordered[:, :, s, 3 * t: 3 * t + 3, 4:6] = agent[:, None, None]
-    assert coverage_penalty(reordered, driving, time_mean=True, grey_frames=True) == 0
-    assert coverage_penalty(swapped, real, time_mean=True) < 1e-6 < coverage_penalty(swapped, real, time_mean=True,
-                                                                                     grey_frames=True)
-    with pytest.raises(VgtrajError, match="coverage_grey_frames"):
-        VideoGAN(coverage=1.0, coverage_grey_frames=True)
-
-
 def test_hue_free_coverage_places_agents_without_asking_for_their_colour():
     """coverage_hue_free: an agent box in another hue of the same saturation and value costs nothing (its
     colour is the renderer's random pick), a missing box more than 0. A pull on RGB prefers the mean of two

@@ -100,8 +100,7 @@ COVERAGE_MATCHES = ("nearest", "assignment")
 
 
 def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = False,
-                     match: str = "nearest", time_mean: bool = False, hue_free: bool = False,
-                     grey_frames: bool = False) -> torch.Tensor:
+                     match: str = "nearest", time_mean: bool = False, hue_free: bool = False) -> torch.Tensor:
     """IMLE-style coverage (Li & Malik 2018; beside a GAN, Yu et al. 2020's Inclusive GAN): real clips pull
     fake clips (mean L1) towards themselves. A GAN alone lets all samples sit in the mode D lets pass; here
     every layout in the batch has a sample heading for it.
@@ -117,15 +116,12 @@ def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = F
     compares each pixel's brightest and darkest channel only (HSV's value and value × (1 - saturation)),
     which every hue of one saturation and value shares: an agent's colour is an identity the renderer
     draws at random, and a pull on it asks G for the mean of the colours it has seen there, a pale soft
-    blob; this way the pull says where a saturated patch belongs and leaves its hue to D. ``grey_frames``
-    (with ``time_mean``) adds the grey-only pull frame by frame on the same pairs: the road, lanes and ego
-    are held in every frame, and only coloured pixels are free in time."""
+    blob; this way the pull says where a saturated patch belongs and leaves its hue to D."""
     if match not in COVERAGE_MATCHES:
         raise VgtrajError(f"coverage match must be one of {COVERAGE_MATCHES}, got {match!r}")
     real = real.detach()
     if hue_free:  # [B, 3, ...] -> [B, 2, ...]
         fake, real = (torch.stack((x.amax(dim=1), x.amin(dim=1)), dim=1) for x in (fake, real))
-    fake_frames, real_frames = fake, real
     if time_mean:  # [B, C, T, H, W] -> [B, C, H, W]
         fake, real = fake.mean(dim=2), real.mean(dim=2)
     with torch.no_grad():  # the choice needs no gradient, and all pairs at once would hold B² clips in the graph
@@ -140,11 +136,7 @@ def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = F
             fakes, reals = dist.argmin(dim=0), torch.arange(real.shape[0], device=fake.device)
     picked, target = fake[fakes], real[reals]
     pull = (picked - target).abs()
-    loss = (_grey_weight(picked) * _grey_weight(target) * pull).mean() if grey_only else pull.mean()
-    if grey_frames:
-        picked, target = fake_frames[fakes], real_frames[reals]
-        loss = loss + (_grey_weight(picked) * _grey_weight(target) * (picked - target).abs()).mean()
-    return loss
+    return (_grey_weight(picked) * _grey_weight(target) * pull).mean() if grey_only else pull.mean()
 
 
 def sample_variation_rank(x: torch.Tensor) -> float:
@@ -208,8 +200,6 @@ class VideoGAN(L.LightningModule):
             rule) or ``assignment`` (one-to-one, every fake pulled by one real).
         coverage_time_mean: the coverage pull compares the clips' means over time (``coverage_penalty``),
             so it leaves motion to D.
-        coverage_grey_frames: with ``coverage_time_mean``, grey pixels (road, lanes, ego) are also pulled
-            frame by frame (``coverage_penalty``), so only coloured ones move freely.
         coverage_hue_free: the coverage pull compares each pixel's brightest and darkest channel, not
             its hue (``coverage_penalty``), so it places agents without asking for their random colours.
         coverage_end: the coverage weight at ``trainer.max_steps``, reached linearly from ``coverage`` (None:
@@ -228,8 +218,7 @@ class VideoGAN(L.LightningModule):
                  lookahead_k: int = 0, lookahead_alpha: float = 0.5, agent_negatives: float = 0.0,
                  agent_negative_specks: int = 0, coverage: float = 0.0, coverage_grey: bool = False,
                  coverage_match: str = "nearest", coverage_end: float | None = None,
-                 coverage_time_mean: bool = False, coverage_grey_frames: bool = False,
-                 coverage_hue_free: bool = False):
+                 coverage_time_mean: bool = False, coverage_hue_free: bool = False):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
@@ -246,9 +235,6 @@ class VideoGAN(L.LightningModule):
             raise VgtrajError(f"model.coverage and coverage_end must be >= 0, got {coverage} and {coverage_end}")
         if coverage_match not in COVERAGE_MATCHES:
             raise VgtrajError(f"model.coverage_match must be one of {COVERAGE_MATCHES}, got {coverage_match!r}")
-        if coverage_grey_frames and not coverage_time_mean:
-            raise VgtrajError("model.coverage_grey_frames adds a frame-by-frame pull to coverage_time_mean's; "
-                              "without it every pixel is pulled frame by frame already")
         if gen_frames < train_frames:
             raise VgtrajError(f"model.gen_frames ({gen_frames}) must be >= train_frames ({train_frames})")
         self.save_hyperparameters()
@@ -448,7 +434,7 @@ class VideoGAN(L.LightningModule):
                 loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z, h.mode_seeking_pool)
             coverage_weight = self.coverage_weight(iteration)
             coverage = (coverage_penalty(fake, real, h.coverage_grey, h.coverage_match, h.coverage_time_mean,
-                                         h.coverage_hue_free, h.coverage_grey_frames)
+                                         h.coverage_hue_free)
                         if max(h.coverage, h.coverage_end or 0.0) > 0 else None)
             if coverage is not None:
                 loss_g = loss_g + coverage_weight * coverage
