@@ -9,7 +9,7 @@ import pytest
 from vgtraj.cli import main
 from vgtraj.extract.synth import Light, moving_box, render
 from vgtraj.metrics.divergence import load_config
-from vgtraj.metrics.evaluate import load_side, score
+from vgtraj.metrics.evaluate import eval_scalars, load_side, score
 from vgtraj.metrics.scene_stats import FEATURES, StatsParams
 from vgtraj.shards import Clip, write_shard
 
@@ -96,6 +96,15 @@ def test_eval_writes_metrics_plots_report_and_an_offline_wandb_run(shards, tmp_p
     ratio = gen_s["agents_per_frame"] / metrics["structure"]["real"]["agents_per_frame"]
     assert row.count("±") == 2 and row.endswith(f"| {ratio:.2f} |")
     assert "generated ÷ real" in html
+    # object permanence: the same traffic on both sides, so few tracks are born in mid-frame on either
+    p = metrics["permanence"]
+    born = next(line for line in summary.splitlines() if line.startswith("| born away from the border |"))
+    assert born == (f"| born away from the border | {100 * p['real']['born_away_rate']:.1f} % | "
+                    f"{100 * p['generated']['born_away_rate']:.1f} % |")
+    assert p["generated"]["born_away_rate"] < 0.25
+    scalars = eval_scalars(metrics)  # what training logs to metrics.csv
+    assert scalars["eval/permanence/born_away_rate"] == p["generated"]["born_away_rate"]
+    assert scalars["eval/permanence_real/died_away_rate"] == p["real"]["died_away_rate"]
     assert metrics["wandb"]["mode"] == "offline"
     media = next((out / "wandb").glob("offline-run-*")) / "files" / "media"
     assert len(list((media / "images" / "eval" / "figures").glob("*.png"))) == 3

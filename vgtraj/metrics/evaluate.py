@@ -168,6 +168,9 @@ RATIO_KEYS = ("agents_per_frame", "agent_area_m2", "agent_patch_m2", "ego_presen
               "temporal_l1", "temporal_change", "variation_rank")
 
 
+PERMANENCE_KEYS = ("born_away_rate", "died_away_rate")
+
+
 def structure_ratios(structure: dict) -> dict:
     """generated ÷ real for the ``RATIO_KEYS`` both sides have a level of (real nonzero)."""
     real, gen = structure.get("real") or {}, structure.get("generated") or {}
@@ -193,6 +196,10 @@ def eval_scalars(result: dict) -> dict:
     for side, prefix in (("generated", "eval/structure"), ("real", "eval/structure_real")):
         values = (result.get("structure") or {}).get(side) or {}
         scalars.update({f"{prefix}/{k}": float(values[k]) for k in STRUCTURE_KEYS if values.get(k) is not None})
+    for side, suffix in (("generated", ""), ("real", "_real")):
+        values = (result.get("permanence") or {}).get(side) or {}
+        scalars.update({f"eval/permanence{suffix}/{k}": float(values[k]) for k in PERMANENCE_KEYS
+                        if values.get(k) is not None})
     return scalars
 
 
@@ -297,7 +304,7 @@ def evaluate(
         if gif:
             atomic_write(out / f"preview_{label}.gif", gif)
     atomic_write(out / "summary.md", "\n\n".join((summary_table(result, config), ladder_table(result),
-                                                   structure_table(result))) + "\n")
+                                                   structure_table(result), tracks_table(result))) + "\n")
     result["wandb"] = _log_run(result, pdfs, figures, out, wandb_mode, wandb_group, wandb_run)
     atomic_write(out / "metrics.json", json.dumps(result, indent=1, default=str))
     extra = {"Safety": result["safety"], "Object permanence": result["permanence"]}
@@ -458,6 +465,8 @@ def print_summary(result: dict, config_path: str | None = None) -> None:
     print(ladder_table(result))
     print()
     print(structure_table(result))
+    print()
+    print(tracks_table(result))
     if result.get("compared_to"):
         c = result["compared_to"]
         print(f"\nmean JSD {result['mean_jsd']:.3f}, {c['mean_jsd_delta']:+.3f} against {c['path']}"
@@ -487,6 +496,29 @@ def structure_table(result: dict) -> str:
     for key in STRUCTURE_SUMMARY:
         ratio = f"{ratios[key]:.2f}" if key in ratios else "–"
         lines.append(f"| {key} | {cell(real, key)} | {cell(gen, key)} | {ratio} |")
+    return "\n".join(lines)
+
+
+def tracks_table(result: dict) -> str:
+    """Markdown: whether the tracked objects behave as objects. A real road user enters and leaves at the
+    frame's border; a blob the detector sees in some frames and not in others is born and dies in
+    mid-frame, so a generator can match the per-frame counts with flicker and still fail here."""
+    permanence, safety, counts = (result.get(k) or {} for k in ("permanence", "safety", "counts"))
+    sides = [s for s in ("real", "generated") if (permanence.get(s) or {}).get("tracks")]
+    if not sides:
+        return "Tracks: none on either side"
+
+    def percent(value) -> str:
+        return "–" if value is None else f"{100 * value:.1f} %"
+
+    rows = {"tracks per clip": {s: f"{permanence[s]['tracks'] / (counts.get(f'{s}_clips') or 1):.1f}" for s in sides},
+            "born away from the border": {s: percent(permanence[s]["born_away_rate"]) for s in sides},
+            "died away from the border": {s: percent(permanence[s]["died_away_rate"]) for s in sides},
+            "frames with a collision": {s: percent((safety.get(s) or {}).get("collision_rate")) for s in sides}}
+    lines = ["Tracks (agents and lights; a real road user is there from the first frame or enters at the frame's "
+             "border, and leaves at the border or stays to the last frame):", "",
+             "| measure | real | generated |", "|---|---:|---:|"]
+    lines += [f"| {name} | {row.get('real', '–')} | {row.get('generated', '–')} |" for name, row in rows.items()]
     return "\n".join(lines)
 
 

@@ -182,17 +182,18 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
     ax.set_title("JSD per feature", fontsize=9)
     for ax, keys, title in ((axes[2], ("agents_per_frame", "lights_per_frame", "unknown_per_frame"),
                              "objects per frame (dashed: real)"),
-                            (axes[3], ("ego_present", "lane_share", "diversity", "temporal_change"),
-                             "ego present, lane share, diversity, motion (dashed: real)")):
+                            (axes[3], ("ego_present", "lane_share", "diversity", "temporal_change", "born_away_rate"),
+                             "ego present, lane share, diversity, motion, tracks born mid-frame (dashed: real)")):
         for i, name in enumerate(keys):
             color = f"C{i}"
-            if f"eval/structure/{name}" in curves:
-                steps, values, errors = curve_with_errors(curves, f"eval/structure/{name}")
+            group = "permanence" if name == "born_away_rate" else "structure"
+            if f"eval/{group}/{name}" in curves:
+                steps, values, errors = curve_with_errors(curves, f"eval/{group}/{name}")
                 ax.errorbar(steps, values, yerr=errors, fmt="-o", color=color, capsize=2, label=name)
-            real = curves.get(f"eval/structure_real/{name}")
+            real = curves.get(f"eval/{group}_real/{name}")
             if real is not None and len(real[1]):
                 ax.axhline(real[1][-1], color=color, linestyle="--", linewidth=1)
-                real_se = curves.get(f"eval/structure_real/{name}_se")
+                real_se = curves.get(f"eval/{group}_real/{name}_se")
                 if real_se is not None and len(real_se[1]):
                     ax.axhspan(real[1][-1] - real_se[1][-1], real[1][-1] + real_se[1][-1], color=color, alpha=0.12)
             elif name == "diversity" and f"eval/structure/{name}" in curves:
