@@ -102,6 +102,8 @@ def test_eval_writes_metrics_plots_report_and_an_offline_wandb_run(shards, tmp_p
     assert born == (f"| born away from the border | {100 * p['real']['born_away_rate']:.1f} % | "
                     f"{100 * p['generated']['born_away_rate']:.1f} % |")
     assert p["generated"]["born_away_rate"] < 0.25
+    lasting = next(line for line in summary.splitlines() if line.startswith("| detections in tracks of"))
+    assert lasting.endswith(f"| {100 * p['generated']['long_track_share']:.1f} % |")
     scalars = eval_scalars(metrics)  # what training logs to metrics.csv
     assert scalars["eval/permanence/born_away_rate"] == p["generated"]["born_away_rate"]
     assert scalars["eval/permanence_real/died_away_rate"] == p["real"]["died_away_rate"]

@@ -103,8 +103,8 @@ def test_learning_curves_carry_the_standard_errors_of_the_structural_read(tmp_pa
               "eval/structure_real/agents_per_frame": (steps, np.full(3, 0.9)),
               "eval/structure_real/agents_per_frame_se": (steps, np.full(3, 0.11)),
               "eval/structure/lane_share": (steps, np.array([0.1, 0.2, 0.25])),
-              "eval/permanence/born_away_rate": (steps, np.array([0.9, 0.8, 0.5])),
-              "eval/permanence_real/born_away_rate": (steps, np.full(3, 0.03))}
+              "eval/permanence/long_track_share": (steps, np.array([0.1, 0.3, 0.5])),
+              "eval/permanence_real/long_track_share": (steps, np.full(3, 0.94))}
     _, values, errors = curve_with_errors(curves, "eval/structure/agents_per_frame")
     np.testing.assert_array_equal(values, [0.2, 0.5, 0.9])
     assert errors[0] == 0.05 and np.isnan(errors[1]) and errors[2] == 0.1  # matched by step, not by position

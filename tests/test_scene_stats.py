@@ -196,6 +196,21 @@ def test_permanence_counts_births_and_deaths_away_from_the_border():
     assert p["tracks"] == 4
     assert (p["born_away"], p["splits"], p["hallucinated"]) == (2, 1, 1)
     assert (p["died_away"], p["vanished"], p["merges"]) == (1, 1, 0)
+    assert p["long_track_share"] == 0  # no track spans LONG_TRACK_FRAMES of a 4-frame clip
+
+
+def test_long_track_share_counts_the_detections_of_tracks_that_last():
+    """An agent seen over the whole clip and a blob seen on and off (a new track each time): the share is
+    that of the lasting agent's detections, whatever the per-frame counts say."""
+    from vgtraj.metrics.scene_stats import LONG_TRACK_FRAMES
+
+    n = LONG_TRACK_FRAMES + 10
+    rows = [row("c", f, 0, "ego") for f in range(n)]
+    rows += [row("c", f, 1, "agent", x=8.0) for f in range(n)]  # lasts the whole clip
+    flicker = [f for f in range(n) if f % 3]  # seen two frames in three
+    rows += [row("c", f, 10 + f // 3, "agent", x=-6.0) for f in flicker]  # a new id each time it comes back
+    p = compute_stats(tracks(*rows), num_frames={"c": n}).permanence
+    assert p["long_track_share"] == n / (n + len(flicker))
 
 
 def test_empty_tables_give_empty_features_not_errors():

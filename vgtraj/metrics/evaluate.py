@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from vgtraj.errors import VgtrajError
 from vgtraj.metrics.divergence import binned_pdfs, compare, load_config, summary_table
-from vgtraj.metrics.scene_stats import SceneStats, StatsParams, compute_stats
+from vgtraj.metrics.scene_stats import LONG_TRACK_FRAMES, SceneStats, StatsParams, compute_stats
 
 log = logging.getLogger(__name__)
 
@@ -168,7 +168,7 @@ RATIO_KEYS = ("agents_per_frame", "agent_area_m2", "agent_patch_m2", "ego_presen
               "temporal_l1", "temporal_change", "variation_rank")
 
 
-PERMANENCE_KEYS = ("born_away_rate", "died_away_rate")
+PERMANENCE_KEYS = ("born_away_rate", "died_away_rate", "long_track_share")
 
 
 def structure_ratios(structure: dict) -> dict:
@@ -514,6 +514,8 @@ def tracks_table(result: dict) -> str:
     rows = {"tracks per clip": {s: f"{permanence[s]['tracks'] / (counts.get(f'{s}_clips') or 1):.1f}" for s in sides},
             "born away from the border": {s: percent(permanence[s]["born_away_rate"]) for s in sides},
             "died away from the border": {s: percent(permanence[s]["died_away_rate"]) for s in sides},
+            f"detections in tracks of {LONG_TRACK_FRAMES}+ frames": {
+                s: percent(permanence[s].get("long_track_share")) for s in sides},
             "frames with a collision": {s: percent((safety.get(s) or {}).get("collision_rate")) for s in sides}}
     lines = ["Tracks (agents and lights; a real road user is there from the first frame or enters at the frame's "
              "border, and leaves at the border or stays to the last frame):", "",

@@ -34,6 +34,9 @@ Definitions (stated once here, used everywhere; ``FEATURE_VERSION`` changes when
 - permanence: tracks (agents, lights) born after the first frame or dying before the last one without
   touching the border; a birth next to an existing object (within ``split_gate_m`` at the previous frame)
   is a split, a death next to an object that goes on is a merge, the rest are hallucinations / vanishings.
+  ``long_track_share``: the share of tracked agent and light detections whose track spans at least
+  ``LONG_TRACK_FRAMES`` frames (2 s at the rasters' 10 fps); a blob the detector sees on and off is
+  counted every frame it is seen, so counts per frame can match real while this share does not.
 """
 
 from __future__ import annotations
@@ -59,6 +62,7 @@ EXTRA_FEATURES = ("rel_speed_magnitude", "rel_accel_magnitude")  # reported, not
 FEATURE_VERSION = 2  # 1: magnitudes as rel_speed/rel_accel, density without lights, centre distance at > 2
 CATEGORIES = ("ego", "agent", "light", "unknown")  # integer category codes index this tuple
 RED, GREEN = 1, 3
+LONG_TRACK_FRAMES = 20
 
 
 @dataclass
@@ -362,6 +366,7 @@ def _permanence(tracks: dict, counts: dict[str, int], gate: float) -> dict:
         "vanished": 0,
         "born_away_rate": None,
         "died_away_rate": None,
+        "long_track_share": None,
     }
     if not _nrows(tracks):
         return out
@@ -373,10 +378,13 @@ def _permanence(tracks: dict, counts: dict[str, int], gate: float) -> dict:
     border = cols.get("touches_border", np.zeros(len(clips), bool)).astype(bool)
     by_frame = _rows_by(cols["_key"])
     track_key = np.char.add(np.char.add(clips, "\x00"), cols["track_id"].astype(str))
+    long_rows = 0
     for rows in _rows_by(track_key).values():
         rows = rows[np.argsort(cols["frame"][rows], kind="stable")]
         first, last = rows[0], rows[-1]
         out["tracks"] += 1
+        if cols["frame"][last] - cols["frame"][first] + 1 >= LONG_TRACK_FRAMES:
+            long_rows += len(rows)
         if cols["frame"][first] > 0 and not border[first]:
             out["born_away"] += 1
             near = _near_other(cols, by_frame.get(int(cols["_key"][first]) - 1, ()), first, gate)
@@ -387,6 +395,7 @@ def _permanence(tracks: dict, counts: dict[str, int], gate: float) -> dict:
             out["merges" if near else "vanished"] += 1
     out["born_away_rate"] = out["born_away"] / out["tracks"]
     out["died_away_rate"] = out["died_away"] / out["tracks"]
+    out["long_track_share"] = long_rows / len(clips)
     return out
 
 

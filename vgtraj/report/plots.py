@@ -182,11 +182,11 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
     ax.set_title("JSD per feature", fontsize=9)
     for ax, keys, title in ((axes[2], ("agents_per_frame", "lights_per_frame", "unknown_per_frame"),
                              "objects per frame (dashed: real)"),
-                            (axes[3], ("ego_present", "lane_share", "diversity", "temporal_change", "born_away_rate"),
-                             "ego present, lane share, diversity, motion, tracks born mid-frame (dashed: real)")):
+                            (axes[3], ("ego_present", "lane_share", "diversity", "temporal_change", "long_track_share"),
+                             "ego present, lanes, diversity, motion, detections in lasting tracks (dashed: real)")):
         for i, name in enumerate(keys):
             color = f"C{i}"
-            group = "permanence" if name == "born_away_rate" else "structure"
+            group = "permanence" if name == "long_track_share" else "structure"
             if f"eval/{group}/{name}" in curves:
                 steps, values, errors = curve_with_errors(curves, f"eval/{group}/{name}")
                 ax.errorbar(steps, values, yerr=errors, fmt="-o", color=color, capsize=2, label=name)
