@@ -192,45 +192,6 @@ def test_assignment_coverage_pulls_every_fake_towards_a_real_clip_of_its_own():
         coverage_penalty(fake, real, match="closest")
 
 
-def test_time_mean_coverage_leaves_how_things_move_to_the_discriminator():
-    """coverage_time_mean: a fake that plays the real clip's frames in another order costs nothing (the
-    pull sets where things pass, not when); one whose bright box sits still elsewhere costs what plain
-    coverage of the means says."""
-    from vgtraj.training.module import coverage_penalty
-
-    real = -torch.ones(2, 3, 4, 8, 6)
-    for t in range(4):
-        real[0, :, t, 2 * t: 2 * t + 2, 1:3] = 1.0  # a box driving along the clip
-    reordered = real[:, :, [3, 1, 0, 2]].clone()
-    assert coverage_penalty(reordered, real, time_mean=True) == 0 < coverage_penalty(reordered, real)
-    still = -torch.ones_like(real[:1])
-    still[:, :, :, 0:2, 4:6] = 1.0  # one box, parked in the corner
-    expected = (real[:1].mean(dim=2) - still.mean(dim=2)).abs().mean()
-    assert torch.isclose(coverage_penalty(still, real[:1], time_mean=True), expected) and expected > 0
-
-
-def test_hue_free_coverage_places_agents_without_asking_for_their_colour():
-    """coverage_hue_free: an agent box in another hue of the same saturation and value costs nothing (its
-    colour is the renderer's random pick), a missing box more than 0. A pull on RGB prefers the mean of two
-    agent colours, a paler one, to a saturated box of the other hue; the hue-free pull prefers the box."""
-    from vgtraj.raster.colors import hsv_to_rgb
-    from vgtraj.training.module import coverage_penalty
-
-    def clip(rgb):
-        x = torch.ones(1, 3, 4, 16, 10)  # white road
-        if rgb is not None:
-            x[:, :, :, 2:6, 1:3] = (torch.as_tensor(rgb, dtype=torch.float32) / 127.5 - 1)[None, :, None, None, None]
-        return x
-
-    blue, magenta = (hsv_to_rgb(h, 0.9, 0.8) for h in (220.0, 300.0))
-    real = clip(blue)
-    assert coverage_penalty(clip(magenta), real, hue_free=True) == 0 < coverage_penalty(clip(magenta), real)
-    assert coverage_penalty(clip(None), real, hue_free=True) > 0
-    pale = clip((blue.astype(float) + magenta) / 2)  # their mean: less saturated than either
-    assert coverage_penalty(pale, real) < coverage_penalty(clip(magenta), real)
-    assert coverage_penalty(pale, real, hue_free=True) > coverage_penalty(clip(magenta), real, hue_free=True)
-
-
 def test_grey_coverage_leaves_coloured_pixels_to_the_discriminator():
     """coverage_grey: a fake that differs from its real clip only by an agent box in an agent colour costs
     nothing; the same box in lane grey costs as much as plain coverage says."""

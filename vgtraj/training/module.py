@@ -100,7 +100,7 @@ COVERAGE_MATCHES = ("nearest", "assignment")
 
 
 def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = False,
-                     match: str = "nearest", time_mean: bool = False, hue_free: bool = False) -> torch.Tensor:
+                     match: str = "nearest") -> torch.Tensor:
     """IMLE-style coverage (Li & Malik 2018; beside a GAN, Yu et al. 2020's Inclusive GAN): real clips pull
     fake clips (mean L1) towards themselves. A GAN alone lets all samples sit in the mode D lets pass; here
     every layout in the batch has a sample heading for it.
@@ -110,20 +110,12 @@ def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = F
     matching of least total distance (``scipy.optimize.linear_sum_assignment``), so every fake is pulled
     by a real of its own and none is left to drift (on the demo the fakes no real picked were the junk
     samples, docs/learning.md). ``grey_only`` pulls only on pixels grey in both clips, leaving coloured
-    ones (agents, lights) to D; the match is still made on all pixels. ``time_mean`` matches and pulls
-    each clip's mean over its frames: the real clip sets the layout and where its agents pass, and how
-    they move is left to D (a pull frame by frame is least for a blob that stays put). ``hue_free``
-    compares each pixel's brightest and darkest channel only (HSV's value and value × (1 - saturation)),
-    which every hue of one saturation and value shares: an agent's colour is an identity the renderer
-    draws at random, and a pull on it asks G for the mean of the colours it has seen there, a pale soft
-    blob; this way the pull says where a saturated patch belongs and leaves its hue to D."""
+    ones (agents, lights) to D; the match is still made on all pixels. Pulls on each clip's mean over
+    time and on hue-free pixels were tried and dropped: the first buys motion with blobs that flicker
+    on and off, the second did not make the agents any crisper (docs/learning.md, session 24)."""
     if match not in COVERAGE_MATCHES:
         raise VgtrajError(f"coverage match must be one of {COVERAGE_MATCHES}, got {match!r}")
     real = real.detach()
-    if hue_free:  # [B, 3, ...] -> [B, 2, ...]
-        fake, real = (torch.stack((x.amax(dim=1), x.amin(dim=1)), dim=1) for x in (fake, real))
-    if time_mean:  # [B, C, T, H, W] -> [B, C, H, W]
-        fake, real = fake.mean(dim=2), real.mean(dim=2)
     with torch.no_grad():  # the choice needs no gradient, and all pairs at once would hold B² clips in the graph
         dist = torch.cdist(fake.flatten(1).float(), real.flatten(1).float(), p=1)
         if match == "assignment":
@@ -198,10 +190,6 @@ class VideoGAN(L.LightningModule):
             out the agents D asks for (docs/learning.md has both measured on the demo).
         coverage_match: which fake each real clip pulls (``coverage_penalty``): ``nearest`` (IMLE's
             rule) or ``assignment`` (one-to-one, every fake pulled by one real).
-        coverage_time_mean: the coverage pull compares the clips' means over time (``coverage_penalty``),
-            so it leaves motion to D.
-        coverage_hue_free: the coverage pull compares each pixel's brightest and darkest channel, not
-            its hue (``coverage_penalty``), so it places agents without asking for their random colours.
         coverage_end: the coverage weight at ``trainer.max_steps``, reached linearly from ``coverage`` (None:
             the weight stays ``coverage``): the pull lays out the scenes early and leaves more of the end of
             the run to D.
@@ -217,8 +205,7 @@ class VideoGAN(L.LightningModule):
                  mode_seeking: float = 0.0, mode_seeking_pool: int = 1, d_steps: int = 1,
                  lookahead_k: int = 0, lookahead_alpha: float = 0.5, agent_negatives: float = 0.0,
                  agent_negative_specks: int = 0, coverage: float = 0.0, coverage_grey: bool = False,
-                 coverage_match: str = "nearest", coverage_end: float | None = None,
-                 coverage_time_mean: bool = False, coverage_hue_free: bool = False):
+                 coverage_match: str = "nearest", coverage_end: float | None = None):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
@@ -433,8 +420,7 @@ class VideoGAN(L.LightningModule):
             if h.mode_seeking > 0 and b >= 2:
                 loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z, h.mode_seeking_pool)
             coverage_weight = self.coverage_weight(iteration)
-            coverage = (coverage_penalty(fake, real, h.coverage_grey, h.coverage_match, h.coverage_time_mean,
-                                         h.coverage_hue_free)
+            coverage = (coverage_penalty(fake, real, h.coverage_grey, h.coverage_match)
                         if max(h.coverage, h.coverage_end or 0.0) > 0 else None)
             if coverage is not None:
                 loss_g = loss_g + coverage_weight * coverage
