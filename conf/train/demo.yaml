@@ -26,7 +26,7 @@
 # 0.471 / 0.473 at a constant 100, with more unknown blobs (0.5-1.3 per frame against 0.3-0.4) and the ego
 # in 0.87 of one seed's frames (docs/learning.md, session 23). The blobs are not yet crisp boxes (detected
 # agents 1.4 m^2, real 5.8) and change too little from frame to frame (temporal_l1 0.0013, real 0.008),
-# and they do not last as cars do: over seeds 0/1/2, 69 / 74 / 78 % of the detected agents sit in tracks of
+# and they do not last as cars do: over seeds 0/1/2, 69 / 74 / 78 % of the tracked detections sit in tracks of
 # 2 s or more, real 92 %, with 11-15 tracks per clip, real 5.4 (summary.md's tracks table; session 24).
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
