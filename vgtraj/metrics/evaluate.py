@@ -193,13 +193,10 @@ def eval_scalars(result: dict) -> dict:
     for key in ("mean_jsd", "mean_jsd_floor", "features_above_floor"):
         if result.get(key) is not None:
             scalars[f"eval/{key}"] = float(result[key])
-    for side, prefix in (("generated", "eval/structure"), ("real", "eval/structure_real")):
-        values = (result.get("structure") or {}).get(side) or {}
-        scalars.update({f"{prefix}/{k}": float(values[k]) for k in STRUCTURE_KEYS if values.get(k) is not None})
-    for side, suffix in (("generated", ""), ("real", "_real")):
-        values = (result.get("permanence") or {}).get(side) or {}
-        scalars.update({f"eval/permanence{suffix}/{k}": float(values[k]) for k in PERMANENCE_KEYS
-                        if values.get(k) is not None})
+    for group, keys in (("structure", STRUCTURE_KEYS), ("permanence", PERMANENCE_KEYS)):
+        for side, suffix in (("generated", ""), ("real", "_real")):
+            values = (result.get(group) or {}).get(side) or {}
+            scalars.update({f"eval/{group}{suffix}/{k}": float(values[k]) for k in keys if values.get(k) is not None})
     return scalars
 
 

@@ -140,12 +140,6 @@ def read_curves(csv_path: Path, prefix: str = "eval/") -> dict[str, tuple[np.nda
     return out
 
 
-CURVE_PANELS = {
-    "divergence": ("eval/mean_jsd", "eval/mean_jsd_floor", "eval/features_above_floor"),
-    "structure": ("agents_per_frame", "ego_present", "lane_share", "diversity"),
-}
-
-
 def curve_with_errors(curves: dict, key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """(steps, values, standard errors) of ``key``, the errors read from ``key + "_se"`` at the same steps
     (NaN where a step has none; None without the column): a read of 16 clips is a draw, and the bars say
@@ -180,15 +174,17 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
             ax.plot(*curves[key], marker=".", label=name)
     ax.set_ylim(0, 1)
     ax.set_title("JSD per feature", fontsize=9)
-    for ax, keys, title in ((axes[2], ("agents_per_frame", "lights_per_frame", "unknown_per_frame"),
-                             "objects per frame (dashed: real)"),
-                            (axes[3], ("ego_present", "lane_share", "diversity", "temporal_change", "long_track_share"),
-                             "ego present, lanes, diversity, motion, detections in lasting tracks (dashed: real)")):
-        for i, name in enumerate(keys):
+    panels = ((axes[2], ("structure/agents_per_frame", "structure/lights_per_frame", "structure/unknown_per_frame"),
+               "objects per frame (dashed: real)"),
+              (axes[3], ("structure/ego_present", "structure/lane_share", "structure/diversity",
+                         "structure/temporal_change", "permanence/long_track_share"),
+               "ego present, lanes, diversity, motion, detections in lasting tracks (dashed: real)"))
+    for ax, keys, title in panels:
+        for i, key in enumerate(keys):
             color = f"C{i}"
-            group = "permanence" if name == "long_track_share" else "structure"
-            if f"eval/{group}/{name}" in curves:
-                steps, values, errors = curve_with_errors(curves, f"eval/{group}/{name}")
+            group, name = key.split("/")
+            if f"eval/{key}" in curves:
+                steps, values, errors = curve_with_errors(curves, f"eval/{key}")
                 ax.errorbar(steps, values, yerr=errors, fmt="-o", color=color, capsize=2, label=name)
             real = curves.get(f"eval/{group}_real/{name}")
             if real is not None and len(real[1]):
@@ -196,7 +192,7 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
                 real_se = curves.get(f"eval/{group}_real/{name}_se")
                 if real_se is not None and len(real_se[1]):
                     ax.axhspan(real[1][-1] - real_se[1][-1], real[1][-1] + real_se[1][-1], color=color, alpha=0.12)
-            elif name == "diversity" and f"eval/structure/{name}" in curves:
+            elif name == "diversity" and f"eval/{key}" in curves:
                 ax.axhline(1.0, color=color, linestyle="--", linewidth=1)  # diversity is relative to real
         ax.set_title(title, fontsize=9)
     # cars or specks: a count alone cannot tell (the patches: car-sized but soft, before the colour split)
