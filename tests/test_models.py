@@ -279,6 +279,24 @@ def test_downsample_fir_is_the_separable_1331_filter_with_stride_two(shape, time
     assert torch.allclose(got, want, atol=1e-12)
 
 
+@pytest.mark.parametrize("shape", [(1, 2, 6, 8, 6), (1, 1, 7, 9, 5), (2, 1, 4, 2, 3)])
+@pytest.mark.parametrize("time", [False, True])
+def test_downsample_fir_backward_is_its_adjoint_to_second_order(shape, time):
+    """The written-out backward (and its own backward, which R1 runs) agrees with finite differences."""
+    from vgtraj.models.layers import downsample_fir
+
+    x = torch.randn(shape, dtype=torch.float64, generator=torch.Generator().manual_seed(0), requires_grad=True)
+    assert torch.autograd.gradcheck(lambda v: downsample_fir(v, time), (x,))
+    assert torch.autograd.gradgradcheck(lambda v: downsample_fir(v, time), (x,))
+
+
+def test_downsample_fir_keeps_the_channels_last_layout_of_training():
+    from vgtraj.models.layers import downsample_fir
+
+    x = torch.randn(2, 4, 8, 8, 6).contiguous(memory_format=torch.channels_last_3d)
+    assert downsample_fir(x, True).is_contiguous(memory_format=torch.channels_last_3d)
+
+
 def test_discriminator_gradients_reach_every_parameter_and_input():
     torch.manual_seed(0)
     D = Discriminator(24, 14, num_frames=16, width_mult=1 / 16)

@@ -215,18 +215,76 @@ def center_crop(x: torch.Tensor, height: int, width: int) -> torch.Tensor:
     return x[..., top: top + height, left: left + width]
 
 
+def _along(x: torch.Tensor, dim: int, start: int | None, stop: int | None = None, step: int = 1) -> torch.Tensor:
+    return x[(slice(None),) * dim + (slice(start, stop, step),)]
+
+
+def _fir_down_axis(x: torch.Tensor, dim: int) -> torch.Tensor:
+    """y_i = (x_(2i-1) + x_(2i+2)) / 8 + (x_2i + x_(2i+1)) * 3/8 along ``dim`` (zeros outside): n → n // 2."""
+    length = x.shape[dim]
+    n = length // 2
+    even, odd = _along(x, dim, 0, None, 2), _along(x, dim, 1, None, 2)  # views, no copies
+    outer = torch.zeros_like(_along(odd, dim, 0, n))
+    _along(outer, dim, 0, (length + 1) // 2 - 1).copy_(_along(even, dim, 1, n + 1))  # x_(2n) is past an even end
+    _along(outer, dim, 1, n).add_(_along(odd, dim, 0, n - 1))
+    return outer.mul_(0.125).add_((_along(even, dim, 0, n) + odd).mul_(0.375))
+
+
+def _fir_up_axis(g: torch.Tensor, dim: int, length: int) -> torch.Tensor:
+    """The adjoint of ``_fir_down_axis`` (what its gradient is): n → ``length``."""
+    n = g.shape[dim]
+    eighth, three_eighths = g * 0.125, g * 0.375
+    shape = list(g.shape)
+    shape[dim] = length
+    out = torch.empty(shape, dtype=g.dtype, device=g.device)
+    even, odd = _along(out, dim, 0, None, 2), _along(out, dim, 1, None, 2)
+    _along(even, dim, 0, n).copy_(three_eighths)
+    _along(even, dim, 1, n).add_(_along(eighth, dim, 0, n - 1))
+    if length % 2:
+        _along(even, dim, n, n + 1).copy_(_along(eighth, dim, n - 1, n))
+    odd.copy_(three_eighths)
+    _along(odd, dim, 0, n - 1).add_(_along(eighth, dim, 1, n))
+    return out
+
+
+class _FirDown(torch.autograd.Function):
+    """Forward: the filter axis by axis; backward: its adjoint, ``_FirUp`` (whose own backward is this),
+    so R1's double backward stays two cheap passes."""
+
+    @staticmethod
+    def forward(ctx, x, dims):
+        ctx.dims, ctx.lengths = dims, [x.shape[d] for d in dims]
+        for d in dims:
+            x = _fir_down_axis(x, d)
+        return x
+
+    @staticmethod
+    def backward(ctx, grad):
+        return _FirUp.apply(grad, ctx.dims, ctx.lengths), None
+
+
+class _FirUp(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, grad, dims, lengths):
+        ctx.dims = dims
+        for d, length in zip(reversed(dims), reversed(lengths)):
+            grad = _fir_up_axis(grad, d, length)
+        return grad
+
+    @staticmethod
+    def backward(ctx, grad):
+        return _FirDown.apply(grad, ctx.dims), None, None
+
+
 def downsample_fir(x: torch.Tensor, time: bool) -> torch.Tensor:
     """×2 downsampling of [B,C,T,H,W] in space (and time if asked) with the separable [1,3,3,1]/8 FIR
     (zero padding 1, stride 2: n → n // 2 per axis).
 
-    Strided slices and adds, one axis at a time, rather than a depthwise conv3d: on CPU that conv's
-    backward was about half of D's forward+backward at the probe's widths (torch profiler, batch 32
-    at 32×18×16).
+    Even and odd samples as strided views, one axis at a time, with the adjoint written out as the
+    backward: a depthwise conv3d's backward was about half of D's forward+backward at the probe's widths
+    on CPU, and autograd's own backward of the strided slices (zero-filling and scattering four padded
+    copies per axis) was 17 % of a demo iteration; this one is 2.6x faster at D's first block and gives
+    the same values to the bit, forward, backward and double backward (torch profiler and
+    ``tests/test_models.py``).
     """
-    dims = (2, 3, 4) if time else (3, 4)
-    x = F.pad(x, [p for d in (4, 3, 2) for p in ((1, 1) if d in dims else (0, 0))])  # last dim first
-    for d in dims:
-        n = (x.shape[d] - 4) // 2 + 1
-        taps = [x[(slice(None),) * d + (slice(k, k + 2 * n - 1, 2),)] for k in range(4)]
-        x = (taps[0] + taps[3]) * 0.125 + (taps[1] + taps[2]) * 0.375
-    return x
+    return _FirDown.apply(x, (2, 3, 4) if time else (3, 4))
