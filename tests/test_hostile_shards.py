@@ -210,6 +210,17 @@ def test_truth_columns_read_back_exactly(good):
     assert decode_sample(sample).truth["agent_x"].shape == (0,)
 
 
+def test_training_decode_leaves_the_truth_unread_and_keeps_the_frames(good):
+    """Training decodes frames only: a clip whose truth.npz is not a zip still trains (its frames are
+    sound), while every reader of the truth is told which clip is broken."""
+    (sample,) = [s for s in iter_samples(str(good)) if s["__key__"] == "clip0001"]
+    sample = {**sample, "truth.npz": b"\x00" * 100}
+    clip = decode_sample(sample, with_truth=False)
+    assert clip.truth is None and np.array_equal(clip.frames, _clip(1).frames)
+    with pytest.raises(InputError, match="truth.npz is not a zip archive"):
+        decode_sample(sample)
+
+
 def _edit_png_ok() -> bytes:
     from vgtraj.shards.codec import encode_frames
 

@@ -79,8 +79,10 @@ def sample_meta(sample: dict, source: str = "<shard>") -> dict:
     return meta
 
 
-def decode_sample(sample: dict, source: str = "<shard>") -> Clip:
-    """A raw WebDataset sample (bytes per key) -> Clip; raises InputError naming shard and key."""
+def decode_sample(sample: dict, source: str = "<shard>", with_truth: bool = True) -> Clip:
+    """A raw WebDataset sample (bytes per key) -> Clip; raises InputError naming shard and key.
+    ``with_truth=False`` leaves ``truth.npz`` unread (``Clip.truth`` None): training needs only the
+    frames, and checking and parsing the truth was a third of a training worker's decode time."""
     key = sample.get("__key__", "?")
     where = sample.get("__url__", source)
     meta = sample_meta(sample, source)
@@ -91,7 +93,7 @@ def decode_sample(sample: dict, source: str = "<shard>") -> Clip:
         data = sample[frame_keys[0]]
         _check_png_size(data, meta)
         frames = decode_frames(frame_keys[0], data, meta["height"], meta["num_frames"])
-        truth = _load_truth(sample["truth.npz"]) if "truth.npz" in sample else None
+        truth = _load_truth(sample["truth.npz"]) if with_truth and "truth.npz" in sample else None
     except (KeyError, ValueError, OSError) as exc:
         raise InputError(where, f"clip {key} is unreadable: {_brief(exc)}", record=key) from None
     return Clip(key=key, frames=frames, meta=meta, truth=truth)

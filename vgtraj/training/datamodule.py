@@ -131,7 +131,7 @@ class ClipStream(IterableDataset):
             if index < to_skip:  # resume: already consumed by the interrupted run
                 continue
             try:
-                clip = decode_sample(sample)
+                clip = decode_sample(sample, with_truth=False)
             except InputError as exc:
                 log.warning("skipping unreadable clip: %s", exc)
                 skipped += 1
