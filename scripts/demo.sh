@@ -28,7 +28,7 @@ $VG rasterize "$SCENES" --out "$WORK/shards" --config cpu --workers 2
 $VG info "$WORK/shards"
 $VG preview "$WORK/shards" --out "$WORK/real_preview.gif" --clips 8 --scale 6
 
-step "training the demo preset (a fixed 750 iterations; 13-16 minutes on 2 vCPUs)"
+step "training the demo preset (a fixed 750 iterations; 6-16 minutes on 2 vCPUs, by host)"
 CKPT=$WORK/train/checkpoints/last.ckpt
 if [ ! -f "$WORK/train/DONE" ]; then
   resume=()
