@@ -104,7 +104,9 @@ def test_learning_curves_carry_the_standard_errors_of_the_structural_read(tmp_pa
               "eval/structure_real/agents_per_frame_se": (steps, np.full(3, 0.11)),
               "eval/structure/lane_share": (steps, np.array([0.1, 0.2, 0.25])),
               "eval/permanence/long_track_share": (steps, np.array([0.1, 0.3, 0.5])),
-              "eval/permanence_real/long_track_share": (steps, np.full(3, 0.94))}
+              "eval/permanence_real/long_track_share": (steps, np.full(3, 0.94)),
+              "eval/structure/agent_patch_color_std": (steps, np.array([26.0, 36.0, 48.0])),
+              "eval/structure_real/agent_patch_color_std": (steps, np.zeros(3))}
     _, values, errors = curve_with_errors(curves, "eval/structure/agents_per_frame")
     np.testing.assert_array_equal(values, [0.2, 0.5, 0.9])
     assert errors[0] == 0.05 and np.isnan(errors[1]) and errors[2] == 0.1  # matched by step, not by position
