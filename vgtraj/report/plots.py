@@ -155,8 +155,8 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
     """Evaluation scalars against the iteration: mean JSD (+ floor, features above it), each feature's JSD,
     and the structural measures of the samples with the real clips' values as dashed lines; where the
     read has standard errors (agents per frame, lane share), error bars and a band about the real line.
-    The last panel says whether agents become flat boxes: on the demo it rose from 26 to 48 over 3,000
-    iterations while the patches' area reached a car's (docs/learning.md, session 26)."""
+    The last panel says whether agents become flat boxes: with the demo preset trained 3,000 iterations it
+    rose from 26 to 48 while the patches' area reached a car's (docs/learning.md, session 26)."""
     fig, axes = plt.subplots(1, 5, figsize=(23, 3.8))
     ax = axes[0]
     for key, style in (("eval/mean_jsd", "-o"), ("eval/mean_jsd_floor", "--")):
@@ -180,7 +180,9 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
                "objects per frame (dashed: real)"),
               (axes[3], ("structure/ego_present", "structure/lane_share", "structure/diversity",
                          "structure/temporal_change", "permanence/long_track_share"),
-               "ego present, lanes, diversity, motion, detections in lasting tracks (dashed: real)"))
+               "ego present, lanes, diversity, motion, detections in lasting tracks (dashed: real)"),
+              # flat or soft: a real agent is one colour (spread 0), a soft blob of mixed colours is not
+              (axes[4], ("structure/agent_patch_color_std",), "colour spread in agent patches, RGB std (real 0: flat)"))
     for ax, keys, title in panels:
         for i, key in enumerate(keys):
             color = f"C{i}"
@@ -202,15 +204,6 @@ def learning_curves(curves: dict, features, stem: Path) -> dict[str, Path]:
                                    ("agent_patch_m2", ":^", "#e377c2", "agent-coloured patch")), "median agent area (m²)")
     # one layout moved about, or many: L1 diversity cannot tell
     _twin_curves(axes[3], curves, (("variation_rank", ":D", "#7f7f7f", "variation rank"),), "variation rank")
-    # flat or soft: a real agent is one colour (spread 0), a soft blob of mixed colours is not
-    key = "eval/structure/agent_patch_color_std"
-    if key in curves:
-        axes[4].plot(*curves[key], "-o", color="#e377c2", label="generated")
-        real = curves.get("eval/structure_real/agent_patch_color_std")
-        if real is not None and len(real[1]):
-            axes[4].axhline(real[1][-1], color="#e377c2", linestyle="--", linewidth=1, label="real")
-        axes[4].set_ylim(bottom=0)
-    axes[4].set_title("colour spread in agent patches, RGB std (real 0: flat)", fontsize=9)
     for ax in axes:
         ax.set_xlabel("iteration")
         if ax.get_legend_handles_labels()[0]:
