@@ -283,7 +283,8 @@ def downsample_fir(x: torch.Tensor, time: bool) -> torch.Tensor:
     Even and odd samples as strided views, one axis at a time, with the adjoint written out as the
     backward: a depthwise conv3d's backward was about half of D's forward+backward at the probe's widths
     on CPU, and autograd's own backward of the strided slices (zero-filling and scattering four padded
-    copies per axis) was 17 % of a demo iteration; this one is 2.6x faster at D's first block and gives
+    copies per axis) was about 17 % of a demo iteration; this one is 2.3x faster on D's first-block input
+    (25.6 -> 11.2 ms forward+backward, docs/learning.md, session 25) and gives
     the same values to the bit, forward, backward and double backward (torch profiler and
     ``tests/test_models.py``).
     """

@@ -82,7 +82,8 @@ def sample_meta(sample: dict, source: str = "<shard>") -> dict:
 def decode_sample(sample: dict, source: str = "<shard>", with_truth: bool = True) -> Clip:
     """A raw WebDataset sample (bytes per key) -> Clip; raises InputError naming shard and key.
     ``with_truth=False`` leaves ``truth.npz`` unread (``Clip.truth`` None): training needs only the
-    frames, and checking and parsing the truth was a third of a training worker's decode time."""
+    frames, and checking and parsing the truth was more than half of this function's time on the
+    demo's clips (docs/learning.md, session 25)."""
     key = sample.get("__key__", "?")
     where = sample.get("__url__", source)
     meta = sample_meta(sample, source)
