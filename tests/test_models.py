@@ -6,7 +6,7 @@ import torch.nn.functional as F
 
 from vgtraj.errors import VgtrajError
 from vgtraj.models import Discriminator, Generator, count_params, spatial_plan
-from vgtraj.models.noise import TemporalNoise
+from vgtraj.models.noise import LocalNoise, TemporalNoise
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -113,10 +113,10 @@ def test_generation_deterministic_per_seed_and_different_across_seeds():
     assert (tiny_generator(seed=4)(noise(G1, 1, 8, 7)) - v1).abs().mean() > 1e-3
 
 
-@pytest.mark.parametrize("synthesis", ["modulated", "batchnorm"])
+@pytest.mark.parametrize("synthesis,local", [("modulated", 0), ("batchnorm", 0), ("batchnorm", 3)])
 @pytest.mark.parametrize("chunk", [32, 50, 1000])
-def test_chunked_synthesis_equals_one_pass(chunk, synthesis):
-    G = tiny_generator(synthesis=synthesis)
+def test_chunked_synthesis_equals_one_pass(chunk, synthesis, local):
+    G = tiny_generator(synthesis=synthesis, local_noise=local)
     z = noise(G, 2, 90, 5)
     with torch.no_grad():
         full = G(z)
@@ -125,10 +125,10 @@ def test_chunked_synthesis_equals_one_pass(chunk, synthesis):
     torch.testing.assert_close(torch.cat(pieces, dim=2), full, atol=1e-5, rtol=0)
 
 
-@pytest.mark.parametrize("synthesis", ["modulated", "batchnorm"])
-def test_longer_video_starts_with_the_shorter_one(synthesis):
+@pytest.mark.parametrize("synthesis,local", [("modulated", 0), ("batchnorm", 0), ("modulated", 2), ("batchnorm", 2)])
+def test_longer_video_starts_with_the_shorter_one(synthesis, local):
     """Time grids are anchored at frame 0, so a video's prefix does not depend on its length."""
-    G = tiny_generator(synthesis=synthesis)
+    G = tiny_generator(synthesis=synthesis, local_noise=local)
     z = noise(G, 1, 45, 2)
     with torch.no_grad():
         long = G(z)
@@ -219,6 +219,39 @@ def test_filtered_noise_has_unit_variance_and_longer_periods_vary_slower():
     torch.testing.assert_close(y.var(dim=(0, 2)), torch.ones(8), atol=0.15, rtol=0)
     step_var = (y[..., 1:] - y[..., :-1]).var(dim=(0, 2))  # high-frequency content
     assert step_var[3] < step_var[0] / 20 and step_var[7] < step_var[4] / 20
+
+
+def test_local_noise_maps_have_unit_variance_and_vary_slowly():
+    local = LocalNoise(channels=2, grid=(3, 2), sigma=8.0, max_half=100)
+    assert local.half == 24 and local.z_channels == 12
+    y = local(torch.randn(4, 12, 20000, generator=torch.Generator().manual_seed(0)))
+    assert y.shape == (4, 12, 20000 - 48)
+    torch.testing.assert_close(y.var(dim=(0, 2)), torch.ones(12), atol=0.1, rtol=0)
+    assert (y[..., 1:] - y[..., :-1]).var() < 0.05  # white noise: 2
+    maps = local.maps(y, torch.tensor([0, 5, 9]))
+    assert maps.shape == (4, 2, 3, 3, 2) and torch.equal(maps[1, 1, 2, 2, 0], y[1, 1 * 6 + 2 * 2 + 0, 9])
+    assert LocalNoise(1, (1, 1), sigma=50.0, max_half=10).half == 10  # capped inside G's noise margin
+
+
+@pytest.mark.parametrize("synthesis", ["modulated", "batchnorm"])
+def test_local_noise_rides_in_g_noise_and_changes_the_clips(synthesis):
+    G = tiny_generator(synthesis=synthesis, local_noise=3, local_noise_block=4)
+    grid = G.sizes[2]  # the default plan doubles space in T1 and T3, so T4 works on the third grid
+    assert G.local.grid == grid and G.z_channels == 2 + 3 * grid[0] * grid[1]
+    z = noise(G, 2, 16, 0)
+    assert z.shape[1] == G.z_channels
+    other_local, other_temporal = z.clone(), z.clone()
+    other_local[:, 2:] = torch.randn(other_local[:, 2:].shape, generator=torch.Generator().manual_seed(1))
+    other_temporal[:, :2] = torch.randn(other_temporal[:, :2].shape, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        base = G(z)
+        assert (G(other_local) - base).abs().mean() > 1e-3
+        assert (G(other_temporal) - base).abs().mean() > 1e-3
+    with pytest.raises(VgtrajError, match=f"noise must be \\[batch, {G.z_channels}"):
+        G(z[:, :2])
+    with pytest.raises(VgtrajError, match="local_noise_block"):
+        tiny_generator(local_noise=1, local_noise_block=6)
+    assert tiny_generator().local is None and tiny_generator().z_channels == 2
 
 
 def test_generator_gradients_reach_every_parameter():

@@ -26,6 +26,10 @@ one sample, with ``model.mode_seeking`` it stays diverse. A tanh output drew alm
 a background pixel sat at tanh's flat end (median pre-activation 2.3, gradient 0.04), so it hardly moved
 towards the lane grey (docs/learning.md). In eval mode BatchNorm is a fixed per-channel
 affine map, so clips do not depend on their batch and chunked synthesis stays exact.
+
+``local_noise`` (off by default, as in the reference) feeds that many slowly varying noise maps
+(``LocalNoise``) into temporal block ``local_noise_block`` beside its input, on that block's grid (T4 at
+1/4 of the frame size in the default plan); their white noise rides in G's noise as extra channels.
 """
 
 from __future__ import annotations
@@ -51,7 +55,7 @@ from vgtraj.models.layers import (
     upsample_space,
     upsample_time_linear,
 )
-from vgtraj.models.noise import TemporalNoise
+from vgtraj.models.noise import LocalNoise, TemporalNoise
 
 # the batchnorm synthesis's normalisations: (input projection and temporal blocks, per-frame blocks)
 NORMS = {"batch": (nn.BatchNorm3d, nn.BatchNorm3d), "whiten": (GroupWhitening, GroupWhitening),
@@ -166,7 +170,9 @@ class Generator(nn.Module):
     block and BatchNorm in the per-frame blocks (docs/learning.md has the three measured on the demo).
     ``output_clamp`` clips the clips to the pixel range [-1, 1] on the way out but passes gradients
     through as if it did not: real clips never leave that range, so without it D can tell a fake by a
-    pixel a little past white, and G has to hold the background exactly at the edge.
+    pixel a little past white, and G has to hold the background exactly at the edge. ``local_noise``
+    maps of noise smoothed over ``local_noise_sigma`` frames enter temporal block ``local_noise_block``
+    (module docstring); G's noise then has ``z_channels`` channels, ``noise_channels`` of them temporal.
     """
 
     def __init__(self, height: int = 96, width: int = 54, width_mult: float = 1.0, noise_channels: int = 8,
@@ -177,7 +183,8 @@ class Generator(nn.Module):
                  w_filter_taps: int = 13, mapping_lr_mul: float = 0.01, rgb_gain: float = 0.25,
                  magnitude_beta: float | None = 0.999, clamp: float | None = 256.0,
                  rgb_offset: tuple[float, float, float] | None = None, synthesis: str = "modulated",
-                 output_clamp: bool = False, norm: str = "batch"):
+                 output_clamp: bool = False, norm: str = "batch", local_noise: int = 0,
+                 local_noise_block: int = 4, local_noise_sigma: float = 16.0):
         super().__init__()
         if synthesis not in ("modulated", "batchnorm"):
             raise VgtrajError(f"generator synthesis must be 'modulated' or 'batchnorm', got {synthesis!r}")
@@ -218,15 +225,20 @@ class Generator(nn.Module):
             raise VgtrajError(f"temporal_up {temporal_up} / frame_up {frame_up} name blocks that do not exist")
         self.sizes = spatial_plan(height, width, len(ups))
         targets = dict(zip(ups, self.sizes[1:]))
+        if local_noise < 0 or (local_noise and not 0 <= local_noise_block < self.levels):
+            raise VgtrajError(f"local_noise {local_noise} must be >= 0 and local_noise_block {local_noise_block} "
+                              f"a temporal block (0..{self.levels - 1})")
+        self.local_noise_block = local_noise_block if local_noise else None
+        extra = [local_noise if k == self.local_noise_block else 0 for k in range(self.levels)]
 
         if synthesis == "batchnorm":
-            self._plain_layers(w_dim, cin0, ch, fch, targets)
+            self._plain_layers(w_dim, cin0, ch, fch, targets, extra)
         else:
             self.const = nn.Parameter(torch.randn(cin0, *self.sizes[0]))
             self.project = EqLinear(w_dim, cin0)
             block = dict(w_dim=w_dim, clamp=clamp, magnitude_beta=magnitude_beta)
             self.temporal_blocks = nn.ModuleList(
-                SynthesisBlock(a, b, kt=3, size=targets.get(("T", k)), **block)
+                SynthesisBlock(a + extra[k], b, kt=3, size=targets.get(("T", k)), **block)
                 for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
             self.frame_blocks = nn.ModuleList(
                 SynthesisBlock(a, b, kt=1, size=targets.get(("F", k)), **block)
@@ -238,8 +250,14 @@ class Generator(nn.Module):
         self._pad_left = -self._w_plan(self.temporal_stride)[0][0][0] + (self.noise.length - 1) // 2
         self.num_extra_noise_frames = max(
             self._noise_needed(t) - t for t in range(self.temporal_stride, 2 * self.temporal_stride))
+        self.local = None
+        if local_noise:  # the Gaussian stays inside the noise the temporal filters need: no extra frames
+            grid = self.sizes[sum(1 for k in temporal_up if k < local_noise_block)]
+            self.local = LocalNoise(local_noise, grid, local_noise_sigma, (self.noise.length - 1) // 2)
+        self.z_channels = noise_channels + (self.local.z_channels if self.local is not None else 0)
 
-    def _plain_layers(self, w_dim: int, cin0: int, ch: list[int], fch: list[int], targets: dict) -> None:
+    def _plain_layers(self, w_dim: int, cin0: int, ch: list[int], fch: list[int], targets: dict,
+                      extra: list[int]) -> None:
         """The ``batchnorm`` synthesis (see the module docstring): w → every cell of the base grid, plain
         conv + BatchNorm + leaky-ReLU blocks on the same time and space plan, a linear 1×1 conv out."""
         h0, w0 = self.sizes[0]
@@ -247,7 +265,7 @@ class Generator(nn.Module):
         temporal_norm, frame_norm = NORMS[self.norm]
         self.project_norm = temporal_norm(cin0)
         self.temporal_blocks = nn.ModuleList(
-            PlainBlock(a, b, w_dim, kt=3, size=targets.get(("T", k)), norm=temporal_norm)
+            PlainBlock(a + extra[k], b, w_dim, kt=3, size=targets.get(("T", k)), norm=temporal_norm)
             for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
         self.frame_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=1, size=targets.get(("F", k)), norm=frame_norm)
                                           for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
@@ -265,8 +283,8 @@ class Generator(nn.Module):
         return w0[1] - w0[0] + self.noise.length
 
     def num_frames_for(self, z: torch.Tensor) -> int:
-        if z.ndim != 3 or z.shape[1] != self.noise_channels:
-            raise VgtrajError(f"noise must be [batch, {self.noise_channels}, frames], got {tuple(z.shape)}")
+        if z.ndim != 3 or z.shape[1] != self.z_channels:
+            raise VgtrajError(f"noise must be [batch, {self.z_channels}, frames], got {tuple(z.shape)}")
         num_frames = z.shape[2] - self.num_extra_noise_frames
         if num_frames < 1:
             raise VgtrajError(f"noise has {z.shape[2]} frames; at least {self.num_extra_noise_frames + 1} "
@@ -277,14 +295,15 @@ class Generator(nn.Module):
                    device=None) -> torch.Tensor:
         """White noise for ``num_frames`` output frames (drawn on the generator's device, then moved)."""
         draw_device = generator.device if generator is not None else device
-        shape = (batch, self.noise_channels, num_frames + self.num_extra_noise_frames)
+        shape = (batch, self.z_channels, num_frames + self.num_extra_noise_frames)
         return torch.randn(shape, generator=generator, device=draw_device).to(device or draw_device)
 
     # ---- network ----------------------------------------------------------------------------------
     def _w_pyramid(self, z: torch.Tensor, num_frames: int) -> tuple[list[torch.Tensor], list[Range]]:
-        """w at every level over the ranges the synthesis of frames [0, T) needs."""
+        """w at every level over the ranges the synthesis of frames [0, T) needs; with local noise, its
+        filtered maps come last in the list (noise index = frame + ``_pad_left``)."""
         wr, _ = self._w_plan(num_frames)
-        feats = self.noise(z[:, :, : self._noise_needed(num_frames)])  # [B, K, frames of wr[0]]
+        feats = self.noise(z[:, : self.noise_channels, : self._noise_needed(num_frames)])  # [B, K, frames of wr[0]]
         x = feats.transpose(1, 2)
         x = x * torch.rsqrt(x.square().mean(dim=2, keepdim=True) + 1e-8)
         ws = [self.mapping(x).transpose(1, 2)]  # [B, w_dim, n0]
@@ -295,6 +314,8 @@ class Generator(nn.Module):
             count = (wr[j + 1][1] - wr[j + 1][0]) // (2 * s) + 1
             down = nn.functional.conv1d(ws[j][:, :, first:], kernel, stride=2, groups=self.w_dim)
             ws.append(down[:, :, :count])
+        if self.local is not None:
+            ws.append(self.local(z[:, self.noise_channels:]))
         return ws, wr
 
     def _synthesize(self, ws: list[torch.Tensor], wr: list[Range], start: int, num_frames: int) -> torch.Tensor:
@@ -318,6 +339,9 @@ class Generator(nn.Module):
         for k, block in enumerate(self.temporal_blocks):
             j = top - k
             lo, hi = blocks[j]
+            if k == self.local_noise_block:  # filtered index i is noise index i + half
+                index = torch.arange(lo, hi + 1, 2**j, device=x.device) + self._pad_left - self.local.half
+                x = torch.cat([x, self.local.maps(ws[self.levels], index).to(x.dtype)], dim=1)
             x = block(x, w_at(j, lo, hi))
             if j > 0:  # ×2 in time, then keep exactly the range the next level needs
                 half = 2 ** (j - 1)
@@ -337,7 +361,7 @@ class Generator(nn.Module):
         return rgb
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
-        """z [B, noise_channels, T + num_extra_noise_frames] → video [B, 3, T, H, W]."""
+        """z [B, z_channels, T + num_extra_noise_frames] → video [B, 3, T, H, W]."""
         num_frames = self.num_frames_for(z)
         ws, wr = self._w_pyramid(z, num_frames)
         return self._synthesize(ws, wr, 0, num_frames)

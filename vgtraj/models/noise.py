@@ -1,9 +1,12 @@
-"""Filtered temporal noise: the generator's only source of randomness.
+"""Filtered noise: the generator's sources of randomness.
 
-A few channels of white Gaussian noise at the output frame rate are each low-pass filtered by a bank
+``TemporalNoise``: a few channels of white Gaussian noise at the output frame rate are each low-pass filtered by a bank
 of windowed-sinc FIR filters whose cut-off periods are log-spaced (tens of frames up to thousands), so
 every frame gets a vector of slowly varying, unit-variance features; long and short time scales are
 both present and a video of any length is just a longer noise sequence. Convolution is 'valid'.
+
+``LocalNoise`` (optional, off in the reference network): slowly varying noise maps on one block's grid,
+so that a cell can make a decision of its own (is an agent here?) by a rule every cell shares.
 """
 
 from __future__ import annotations
@@ -79,3 +82,38 @@ class TemporalNoise(nn.Module):
         y = torch.fft.irfft(zf[:, :, None] * hf[None], n=n_fft)  # [B,C,K,n_fft]
         y = y[..., self.length - 1: n_in]
         return y.reshape(z.shape[0], self.out_channels, n_out)
+
+
+class LocalNoise(nn.Module):
+    """``channels`` noise maps on a ``grid`` (h, w): each cell's sequence is white noise low-passed by a
+    Gaussian of ``sigma`` frames (at most ``max_half`` taps each side, unit L2 norm, so unit variance).
+
+    The reference network draws every frame from one global w, so the place of each agent is a function
+    of w that every cell has to learn on its own; a local map lets one convolution decide for all cells.
+    Its input is part of G's noise (``z_channels`` extra channels), so the maps of a clip are as
+    reproducible, and as exact under chunked synthesis, as the rest of it.
+    """
+
+    def __init__(self, channels: int, grid: tuple[int, int], sigma: float, max_half: int):
+        super().__init__()
+        if channels < 1 or sigma <= 0:
+            raise ValueError(f"local noise needs channels >= 1 and sigma > 0, got {channels} and {sigma}")
+        self.channels, self.grid = int(channels), (int(grid[0]), int(grid[1]))
+        self.half = max(0, min(int(round(3 * sigma)), int(max_half)))
+        t = torch.arange(-self.half, self.half + 1, dtype=torch.float32)
+        taps = torch.exp(-t.square() / (2 * float(sigma) ** 2))
+        self.register_buffer("taps", taps / taps.square().sum().sqrt(), persistent=False)
+
+    @property
+    def z_channels(self) -> int:
+        return self.channels * self.grid[0] * self.grid[1]
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        """z [B, z_channels, N] → filtered [B, z_channels, N - 2·half] (index i is input index i + half)."""
+        kernel = self.taps.to(z.dtype)[None, None].expand(z.shape[1], 1, -1)
+        return torch.nn.functional.conv1d(z, kernel, groups=z.shape[1])
+
+    def maps(self, filtered: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """The maps at positions ``index`` of ``filtered`` → [B, channels, len(index), h, w]."""
+        picked = filtered[:, :, index]
+        return picked.reshape(picked.shape[0], self.channels, *self.grid, -1).permute(0, 1, 4, 2, 3)
