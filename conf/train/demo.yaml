@@ -28,6 +28,14 @@
 # agents 1.4 m^2, real 5.8) and change too little from frame to frame (temporal_l1 0.0013, real 0.008),
 # and they do not last as cars do: over seeds 0/1/2, 69 / 74 / 78 % of the tracked detections sit in tracks of
 # 2 s or more, real 92 %, with 11-15 tracks per clip, real 5.4 (summary.md's tracks table; session 24).
+# And local noise (generator.local_noise 4): four slowly varying noise maps (Gaussian over 16 frames) on
+# the 8x5 grid of temporal block T4, so a cell can decide for itself whether an agent is there. Over seeds
+# 0/1/2 at 750 iterations, read as the final report reads it (session 27, an AVX-512 host), mean JSD
+# 0.447 / 0.435 / 0.431 against 0.487 / 0.478 / 0.508 without (the seven non-light features 0.289 /
+# 0.274 / 0.269 against 0.340 / 0.329 / 0.368; the sizes feature 0.49-0.55 against 0.63-0.76), agents
+# 0.98x / 1.23x / 1.02x (0.86x / 1.27x / 0.74x), lanes 0.79x / 0.84x / 0.81x (0.83x / 0.79x / 0.82x);
+# the blobs are still soft, and flicker about as much (2-s share 0.66 / 0.73 / 0.68 against 0.63 / 0.82
+# / 0.73). Capacity ratio 0.104 either way (bench capacity --shards, 200 steps); G +3,456 parameters.
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
 #   vgtraj train --config demo --data.shards runs/demo/shards
@@ -55,7 +63,7 @@ model:
   coverage_end: 30
   generator: {filters_per_channel: 16, w_dim: 128, min_period: [8, 16], max_period: [64, 128],
               frame_channels: [128, 128, 128, 128], rgb_gain: 1.0,
-              synthesis: batchnorm, output_clamp: true}
+              synthesis: batchnorm, output_clamp: true, local_noise: 4}
   discriminator: {rgb_channels: 128, square: false, mbstd_group: 4, epilogue_channels: 512, dense_channels: 512,
                   epilogue_layers: 2}
   augment: {color: false, translation: 0.0, cutout: 0.0, time_stretch: false}
