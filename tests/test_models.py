@@ -224,12 +224,14 @@ def test_filtered_noise_has_unit_variance_and_longer_periods_vary_slower():
 def test_local_noise_maps_have_unit_variance_and_vary_slowly():
     local = LocalNoise(channels=2, grid=(3, 2), sigma=8.0, max_half=100)
     assert local.half == 24 and local.z_channels == 12
-    y = local(torch.randn(4, 12, 20000, generator=torch.Generator().manual_seed(0)))
-    assert y.shape == (4, 12, 20000 - 48)
-    torch.testing.assert_close(y.var(dim=(0, 2)), torch.ones(12), atol=0.1, rtol=0)
-    assert (y[..., 1:] - y[..., :-1]).var() < 0.05  # white noise: 2
-    maps = local.maps(y, torch.tensor([0, 5, 9]))
-    assert maps.shape == (4, 2, 3, 3, 2) and torch.equal(maps[1, 1, 2, 2, 0], y[1, 1 * 6 + 2 * 2 + 0, 9])
+    z = torch.randn(4, 12, 20000, generator=torch.Generator().manual_seed(0))
+    maps = local(z, torch.arange(24, 20000 - 24))
+    assert maps.shape == (4, 2, 20000 - 48, 3, 2)
+    torch.testing.assert_close(maps.var(dim=(0, 2)), torch.ones(2, 3, 2), atol=0.1, rtol=0)
+    assert (maps[:, :, 1:] - maps[:, :, :-1]).var() < 0.05  # white noise: 2
+    # each map is its own cell's noise, filtered (a plain convolution, centred)
+    plain = torch.nn.functional.conv1d(z[:, 1 * 6 + 2 * 2 + 0: 1 * 6 + 2 * 2 + 1], local.taps[None, None])
+    torch.testing.assert_close(local(z, torch.tensor([24, 29, 33]))[:, 1, :, 2, 0], plain[:, 0, [0, 5, 9]])
     assert LocalNoise(1, (1, 1), sigma=50.0, max_half=10).half == 10  # capped inside G's noise margin
 
 

@@ -301,7 +301,7 @@ class Generator(nn.Module):
     # ---- network ----------------------------------------------------------------------------------
     def _w_pyramid(self, z: torch.Tensor, num_frames: int) -> tuple[list[torch.Tensor], list[Range]]:
         """w at every level over the ranges the synthesis of frames [0, T) needs; with local noise, its
-        filtered maps come last in the list (noise index = frame + ``_pad_left``)."""
+        white noise comes last in the list (noise index = frame + ``_pad_left``)."""
         wr, _ = self._w_plan(num_frames)
         feats = self.noise(z[:, : self.noise_channels, : self._noise_needed(num_frames)])  # [B, K, frames of wr[0]]
         x = feats.transpose(1, 2)
@@ -315,7 +315,7 @@ class Generator(nn.Module):
             down = nn.functional.conv1d(ws[j][:, :, first:], kernel, stride=2, groups=self.w_dim)
             ws.append(down[:, :, :count])
         if self.local is not None:
-            ws.append(self.local(z[:, self.noise_channels:]))
+            ws.append(z[:, self.noise_channels:])
         return ws, wr
 
     def _synthesize(self, ws: list[torch.Tensor], wr: list[Range], start: int, num_frames: int) -> torch.Tensor:
@@ -339,9 +339,9 @@ class Generator(nn.Module):
         for k, block in enumerate(self.temporal_blocks):
             j = top - k
             lo, hi = blocks[j]
-            if k == self.local_noise_block:  # filtered index i is noise index i + half
-                index = torch.arange(lo, hi + 1, 2**j, device=x.device) + self._pad_left - self.local.half
-                x = torch.cat([x, self.local.maps(ws[self.levels], index).to(x.dtype)], dim=1)
+            if k == self.local_noise_block:
+                centres = torch.arange(lo, hi + 1, 2**j, device=x.device) + self._pad_left
+                x = torch.cat([x, self.local(ws[self.levels], centres).to(x.dtype)], dim=1)
             x = block(x, w_at(j, lo, hi))
             if j > 0:  # ×2 in time, then keep exactly the range the next level needs
                 half = 2 ** (j - 1)

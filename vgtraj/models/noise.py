@@ -108,12 +108,10 @@ class LocalNoise(nn.Module):
     def z_channels(self) -> int:
         return self.channels * self.grid[0] * self.grid[1]
 
-    def forward(self, z: torch.Tensor) -> torch.Tensor:
-        """z [B, z_channels, N] → filtered [B, z_channels, N - 2·half] (index i is input index i + half)."""
-        kernel = self.taps.to(z.dtype)[None, None].expand(z.shape[1], 1, -1)
-        return torch.nn.functional.conv1d(z, kernel, groups=z.shape[1])
-
-    def maps(self, filtered: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
-        """The maps at positions ``index`` of ``filtered`` → [B, channels, len(index), h, w]."""
-        picked = filtered[:, :, index]
+    def forward(self, z: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+        """The maps at noise positions ``centres`` (each at least ``half`` from either end of z [B,
+        z_channels, N]) → [B, channels, len(centres), h, w]. Only the windows asked for are filtered: a
+        block needs a few positions, G's noise is hundreds of frames long."""
+        windows = z.unfold(2, 2 * self.half + 1, 1)[:, :, centres - self.half]  # [B, z_channels, t, taps]
+        picked = windows @ self.taps.to(z.dtype)
         return picked.reshape(picked.shape[0], self.channels, *self.grid, -1).permute(0, 1, 4, 2, 3)
