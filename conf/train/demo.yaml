@@ -36,6 +36,8 @@
 # 0.98x / 1.23x / 1.02x (0.86x / 1.27x / 0.74x), lanes 0.79x / 0.84x / 0.81x (0.83x / 0.79x / 0.82x);
 # the blobs are still soft, and flicker about as much (2-s share 0.66 / 0.73 / 0.68 against 0.63 / 0.82
 # / 0.73). Capacity ratio 0.104 either way (bench capacity --shards, 200 steps); G +3,456 parameters.
+# Those runs filtered the maps over all noise frames; filtered only where T4 reads them (74fe80a) the
+# float rounding differs, and `make demo` from a fresh clone read mean JSD 0.476, agents 0.96x, lanes 0.82x.
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
 #   vgtraj train --config demo --data.shards runs/demo/shards
