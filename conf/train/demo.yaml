@@ -37,7 +37,8 @@
 # the blobs are still soft, and flicker about as much (2-s share 0.66 / 0.73 / 0.68 against 0.63 / 0.82
 # / 0.73). Capacity ratio 0.104 either way (bench capacity --shards, 200 steps); G +3,456 parameters.
 # Those runs filtered the maps over all noise frames; filtered only where T4 reads them (74fe80a) the
-# float rounding differs, and `make demo` from a fresh clone read mean JSD 0.476, agents 0.96x, lanes 0.82x.
+# float rounding differs: seeds 0/1/2 read mean JSD 0.476 / 0.414 / 0.447, agents 0.96x / 0.84x / 1.02x,
+# lanes 0.82x / 0.78x / 0.81x (seed 0: `make demo` from a fresh clone).
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
 #   vgtraj train --config demo --data.shards runs/demo/shards
