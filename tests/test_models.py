@@ -253,7 +253,8 @@ def test_local_noise_rides_in_g_noise_and_changes_the_clips(synthesis):
         G(z[:, :2])
     with pytest.raises(VgtrajError, match="local_noise_block"):
         tiny_generator(local_noise=1, local_noise_block=6)
-    assert tiny_generator().local is None and tiny_generator().z_channels == 2
+    plain = tiny_generator()
+    assert plain.local is None and plain.z_channels == 2
 
 
 def test_generator_gradients_reach_every_parameter():

@@ -300,8 +300,7 @@ class Generator(nn.Module):
 
     # ---- network ----------------------------------------------------------------------------------
     def _w_pyramid(self, z: torch.Tensor, num_frames: int) -> tuple[list[torch.Tensor], list[Range]]:
-        """w at every level over the ranges the synthesis of frames [0, T) needs; with local noise, its
-        white noise comes last in the list (noise index = frame + ``_pad_left``)."""
+        """w at every level over the ranges the synthesis of frames [0, T) needs."""
         wr, _ = self._w_plan(num_frames)
         feats = self.noise(z[:, : self.noise_channels, : self._noise_needed(num_frames)])  # [B, K, frames of wr[0]]
         x = feats.transpose(1, 2)
@@ -314,12 +313,13 @@ class Generator(nn.Module):
             count = (wr[j + 1][1] - wr[j + 1][0]) // (2 * s) + 1
             down = nn.functional.conv1d(ws[j][:, :, first:], kernel, stride=2, groups=self.w_dim)
             ws.append(down[:, :, :count])
-        if self.local is not None:
-            ws.append(z[:, self.noise_channels:])
         return ws, wr
 
-    def _synthesize(self, ws: list[torch.Tensor], wr: list[Range], start: int, num_frames: int) -> torch.Tensor:
-        """Frames [start, start+T) from a w pyramid; ``start`` must be a multiple of the temporal stride."""
+    def _synthesize(self, ws: list[torch.Tensor], wr: list[Range], start: int, num_frames: int,
+                    z: torch.Tensor) -> torch.Tensor:
+        """Frames [start, start+T) from a w pyramid and G's noise ``z`` (whose local channels, if any, feed
+        the local maps; noise index = frame + ``_pad_left``); ``start`` must be a multiple of the temporal
+        stride."""
         blocks = [(lo + start, hi + start) for lo, hi in block_ranges(num_frames, self.levels)]
 
         def w_at(j: int, lo: int, hi: int) -> torch.Tensor:
@@ -341,7 +341,7 @@ class Generator(nn.Module):
             lo, hi = blocks[j]
             if k == self.local_noise_block:
                 centres = torch.arange(lo, hi + 1, 2**j, device=x.device) + self._pad_left
-                x = torch.cat([x, self.local(ws[self.levels], centres).to(x.dtype)], dim=1)
+                x = torch.cat([x, self.local(z[:, self.noise_channels:], centres).to(x.dtype)], dim=1)
             x = block(x, w_at(j, lo, hi))
             if j > 0:  # ×2 in time, then keep exactly the range the next level needs
                 half = 2 ** (j - 1)
@@ -364,7 +364,7 @@ class Generator(nn.Module):
         """z [B, z_channels, T + num_extra_noise_frames] → video [B, 3, T, H, W]."""
         num_frames = self.num_frames_for(z)
         ws, wr = self._w_pyramid(z, num_frames)
-        return self._synthesize(ws, wr, 0, num_frames)
+        return self._synthesize(ws, wr, 0, num_frames, z)
 
     def synthesize_chunks(self, z: torch.Tensor, chunk_frames: int = 256) -> Iterator[torch.Tensor]:
         """G(z) in pieces of ≈chunk_frames (rounded to the temporal stride), memory bounded by the chunk.
@@ -376,7 +376,7 @@ class Generator(nn.Module):
         ws, wr = self._w_pyramid(z, num_frames)
         step = max(self.temporal_stride, chunk_frames // self.temporal_stride * self.temporal_stride)
         for start in range(0, num_frames, step):
-            yield self._synthesize(ws, wr, start, min(step, num_frames - start))
+            yield self._synthesize(ws, wr, start, min(step, num_frames - start), z)
 
 
 def videos_to_uint8(video: torch.Tensor) -> torch.Tensor:
