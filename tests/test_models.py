@@ -1,12 +1,16 @@
 """Generator and discriminator: shapes for any H×W and length, determinism, exact chunking, gradients."""
 
+import colorsys
+
 import pytest
 import torch
 import torch.nn.functional as F
 
 from vgtraj.errors import VgtrajError
 from vgtraj.models import Discriminator, Generator, count_params, spatial_plan
+from vgtraj.models.layered import LayeredFrames, band_to_rgb
 from vgtraj.models.noise import LocalNoise, TemporalNoise
+from vgtraj.raster.colors import HUE_RANGE_DEG, SAT_RANGE, VAL_RANGE
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -113,10 +117,11 @@ def test_generation_deterministic_per_seed_and_different_across_seeds():
     assert (tiny_generator(seed=4)(noise(G1, 1, 8, 7)) - v1).abs().mean() > 1e-3
 
 
-@pytest.mark.parametrize("synthesis,local", [("modulated", 0), ("batchnorm", 0), ("batchnorm", 3)])
+@pytest.mark.parametrize("synthesis,local,head", [("modulated", 0, "rgb"), ("batchnorm", 0, "rgb"),
+                                                 ("batchnorm", 3, "rgb"), ("batchnorm", 0, "layered")])
 @pytest.mark.parametrize("chunk", [32, 50, 1000])
-def test_chunked_synthesis_equals_one_pass(chunk, synthesis, local):
-    G = tiny_generator(synthesis=synthesis, local_noise=local)
+def test_chunked_synthesis_equals_one_pass(chunk, synthesis, local, head):
+    G = tiny_generator(synthesis=synthesis, local_noise=local, head=head, head_hard=head == "layered")
     z = noise(G, 2, 90, 5)
     with torch.no_grad():
         full = G(z)
@@ -284,6 +289,93 @@ def test_output_clamp_keeps_pixels_in_range_and_passes_gradients_through(synthes
         (G(z) * torch.linspace(-1, 1, a.numel()).reshape(a.shape)).sum().backward()
         grads.append(torch.cat([p.grad.flatten() for p in G.parameters() if p.grad is not None]))
     assert torch.allclose(grads[0], grads[1])
+
+
+def test_band_colours_are_the_hsv_formula_and_stay_inside_the_agent_band():
+    coords = torch.randn(200, 3, 1) * 4
+    rgb = ((band_to_rgb(coords)[..., 0] + 1) / 2).double()
+    u = torch.sigmoid(coords[..., 0]).double()
+    for i in range(len(rgb)):
+        h, s, v = colorsys.rgb_to_hsv(*rgb[i].tolist())
+        assert HUE_RANGE_DEG[0] - 1e-3 <= h * 360 <= HUE_RANGE_DEG[1] + 1e-3
+        assert SAT_RANGE[0] - 1e-4 <= s <= SAT_RANGE[1] + 1e-4 and VAL_RANGE[0] - 1e-4 <= v <= VAL_RANGE[1] + 1e-4
+        want = HUE_RANGE_DEG[0] + (HUE_RANGE_DEG[1] - HUE_RANGE_DEG[0]) * u[i, 0]
+        assert abs(h * 360 - want) < 1e-3
+
+
+def _layered_input(agent_logit=20.0, b=2, t=3, h=20, w=12):
+    """Raw head channels: random grey and colours, the ground's layer everywhere but an 8x3 box per
+    frame given to the agent layer (logit ``agent_logit`` against the ground's bias) and a 3x3 disc to
+    the signal layer, whose yellow logit wins."""
+    torch.manual_seed(0)
+    out = torch.randn(b, 10, t, h, w)
+    out[:, 1:4] = torch.tensor([0.0, -20.0, -20.0]).view(1, 3, 1, 1, 1)
+    out[:, 2, :, 6:14, 4:7] = agent_logit
+    out[:, 3, :, 1:4, 8:11] = 20.0
+    out[:, 7:10, :, 1:4, 8:11] = torch.tensor([0.0, 5.0, 0.0]).view(1, 3, 1, 1, 1)
+    return out
+
+
+@pytest.mark.parametrize("hard", [False, True])
+def test_layered_head_paints_grey_ground_flat_band_agents_and_palette_signals(hard):
+    """Inside the agent box every pixel shares nearly one band colour although the raw colour channels vary
+    from pixel to pixel; the signal disc is the palette's yellow; everywhere else the frame is grey (R = G = B)."""
+    out = _layered_input()
+    frames = LayeredFrames(sigma=1.5, hard=hard, gain=1.0)(out)
+    box = frames[:, :, :, 6:14, 4:7]
+    raw = band_to_rgb(out[:, 4:7])[:, :, :, 6:14, 4:7]
+    spread = lambda v: v.flatten(3).std(dim=3).mean()  # noqa: E731  colour spread within each frame's box
+    assert spread(box) < 0.25 * spread(raw)
+    yellow = torch.tensor([255.0, 210.0, 0.0]) / 127.5 - 1
+    torch.testing.assert_close(frames[:, :, :, 1:4, 8:11], yellow.view(1, 3, 1, 1, 1).expand(2, 3, 3, 3, 3),
+                               atol=0.05 if not hard else 1e-6, rtol=0)
+    ground = torch.ones(20, 12, dtype=torch.bool)
+    ground[6:14, 4:7] = False
+    ground[1:4, 8:11] = False
+    g = frames[..., ground]
+    torch.testing.assert_close(g[:, 0], g[:, 1])
+    torch.testing.assert_close(g[:, 1], g[:, 2])
+    torch.testing.assert_close(g[:, 0], out[:, 0][..., ground], atol=1e-6 if hard else 1e-4, rtol=0)
+
+
+@pytest.mark.parametrize("synthesis", ["modulated", "batchnorm"])
+def test_layered_head_gain_changes_how_fast_the_layers_learn_not_where_they_start(synthesis):
+    """G divides the gained channels' initial weights by the gain, so a gain of 8 and of 1 draw the same
+    first frames, while one step of Adam moves the layers' logits about eight times as far."""
+    z = noise(tiny_generator(synthesis=synthesis, head="layered"), 2, 4, 0)
+    frames, moved = [], []
+    for gain in (1.0, 8.0):
+        G = tiny_generator(synthesis=synthesis, head="layered", head_gain=gain)
+        frames.append(G(z).detach())
+        logits = {}
+        G.layered.register_forward_hook(lambda m, i, o, store=logits: store.update(x=i[0][:, 1:4] * m.gain))
+        G.train()
+        before = (G(z), logits["x"].detach())[1]
+        opt = torch.optim.Adam(G.to_rgb.parameters(), lr=1e-3)
+        G(z)[:, 2].mean().backward()
+        opt.step()
+        G(z)
+        moved.append((logits["x"] - before).abs().mean().item())
+    torch.testing.assert_close(frames[0], frames[1], atol=1e-5, rtol=0)
+    assert 5 < moved[1] / moved[0] < 12
+
+
+def test_hard_layered_head_shows_the_likeliest_layer_and_passes_the_soft_gradient():
+    """An agent logit of 4.5 against the ground's 4 is a blend in the soft head; the hard head paints the
+    box in the shared colour itself, as a logit of 20 does, and still passes gradients to every channel."""
+    soft_in = _layered_input(agent_logit=4.5).requires_grad_(True)
+    blended = LayeredFrames(sigma=1.5, gain=1.0)(soft_in)
+    crisp = LayeredFrames(sigma=1.5, hard=True, gain=1.0)(soft_in)
+    sure = LayeredFrames(sigma=1.5, gain=1.0)(_layered_input(agent_logit=20.0))
+    box = (slice(None), slice(None), slice(None), slice(6, 14), slice(4, 7))
+    assert (blended[box] - sure[box]).abs().amax() > 0.1
+    torch.testing.assert_close(crisp[box], sure[box], atol=2e-3, rtol=0)
+    (crisp * torch.linspace(-1, 1, crisp.numel()).reshape(crisp.shape)).sum().backward()
+    assert all(soft_in.grad[:, k].abs().sum() > 0 for k in range(10))
+    with pytest.raises(ValueError, match="sigma"):
+        LayeredFrames(sigma=0)
+    with pytest.raises(VgtrajError, match="head"):
+        tiny_generator(head="palette")
 
 
 @pytest.mark.parametrize("square", [True, False])

@@ -30,6 +30,10 @@ affine map, so clips do not depend on their batch and chunked synthesis stays ex
 ``local_noise`` (off by default, as in the reference) feeds that many slowly varying noise maps
 (``LocalNoise``) into temporal block ``local_noise_block`` beside its input, on that block's grid (T4 at
 1/4 of the frame size in the default plan); their white noise rides in G's noise as extra channels.
+
+``head="layered"`` (``rgb`` by default, as in the reference) has the last 1×1 conv draw a grey ground, an
+agent layer in flat colours from the agent band and a signal layer in the palette's three colours, in
+place of free RGB (``LayeredFrames``).
 """
 
 from __future__ import annotations
@@ -43,6 +47,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from vgtraj.errors import VgtrajError
+from vgtraj.models.layered import CHANNELS as LAYERED_CHANNELS
+from vgtraj.models.layered import LayeredFrames
 from vgtraj.models.layers import (
     LRELU_SLOPE,
     EqConv3d,
@@ -173,6 +179,7 @@ class Generator(nn.Module):
     pixel a little past white, and G has to hold the background exactly at the edge. ``local_noise``
     maps of noise smoothed over ``local_noise_sigma`` frames enter temporal block ``local_noise_block``
     (module docstring); G's noise then has ``z_channels`` channels, ``noise_channels`` of them temporal.
+    ``head="layered"`` draws frames through ``LayeredFrames(head_sigma, head_hard, signal_colours, head_gain)``.
     """
 
     def __init__(self, height: int = 96, width: int = 54, width_mult: float = 1.0, noise_channels: int = 8,
@@ -184,7 +191,9 @@ class Generator(nn.Module):
                  magnitude_beta: float | None = 0.999, clamp: float | None = 256.0,
                  rgb_offset: tuple[float, float, float] | None = None, synthesis: str = "modulated",
                  output_clamp: bool = False, norm: str = "batch", local_noise: int = 0,
-                 local_noise_block: int = 4, local_noise_sigma: float = 16.0):
+                 local_noise_block: int = 4, local_noise_sigma: float = 16.0, head: str = "rgb",
+                 head_sigma: float = 1.5, head_hard: bool = False, signal_colours=None, head_gain: float = 8.0,
+                 head_ground_bias: float = 4.0):
         super().__init__()
         if synthesis not in ("modulated", "batchnorm"):
             raise VgtrajError(f"generator synthesis must be 'modulated' or 'batchnorm', got {synthesis!r}")
@@ -192,6 +201,10 @@ class Generator(nn.Module):
             raise VgtrajError(f"generator norm must be one of {sorted(NORMS)}, got {norm!r}")
         self.synthesis = synthesis
         self.norm = norm
+        if head not in ("rgb", "layered"):
+            raise VgtrajError(f"generator head must be 'rgb' or 'layered', got {head!r}")
+        self.layered = LayeredFrames(head_sigma, head_hard, signal_colours, head_gain, head_ground_bias) if head == "layered" else None
+        out_channels = 3 if self.layered is None else LAYERED_CHANNELS
         self.output_clamp = output_clamp
         if height < 1 or width < 1:
             raise VgtrajError(f"generator size must be positive, got {height}x{width}")
@@ -205,8 +218,10 @@ class Generator(nn.Module):
         # and Adam moves a bias by about lr per step: from 0, toRGB's bias needs thousands of steps just to
         # whiten the canvas (`vgtraj bench capacity` stalled at the mean image). Starting from the
         # background, G only has to paint what differs from it.
-        self.register_buffer("rgb_offset", torch.tensor(rgb_offset or (0.0, 0.0, 0.0), dtype=torch.float32),
-                             persistent=False)
+        offset = torch.tensor(rgb_offset or (0.0, 0.0, 0.0), dtype=torch.float32)
+        if self.layered is not None:  # the grey channel starts at the background's level, the logits at 0
+            offset = torch.cat([offset.mean()[None], torch.zeros(LAYERED_CHANNELS - 1)])
+        self.register_buffer("rgb_offset", offset, persistent=False)
         ch = [max(1, round(c * width_mult)) for c in temporal_channels]
         fch = [max(1, round(c * width_mult)) for c in frame_channels]
         cin0 = max(1, round((input_channels or temporal_channels[0]) * width_mult))
@@ -232,7 +247,7 @@ class Generator(nn.Module):
         extra = [local_noise if k == self.local_noise_block else 0 for k in range(self.levels)]
 
         if synthesis == "batchnorm":
-            self._plain_layers(w_dim, cin0, ch, fch, targets, extra)
+            self._plain_layers(w_dim, cin0, ch, fch, targets, extra, out_channels)
         else:
             self.const = nn.Parameter(torch.randn(cin0, *self.sizes[0]))
             self.project = EqLinear(w_dim, cin0)
@@ -243,9 +258,12 @@ class Generator(nn.Module):
             self.frame_blocks = nn.ModuleList(
                 SynthesisBlock(a, b, kt=1, size=targets.get(("F", k)), **block)
                 for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
-            self.to_rgb = ModConv3d(fch[-1], 3, w_dim, (1, 1, 1), demodulate=False, activation="linear",
+            self.to_rgb = ModConv3d(fch[-1], out_channels, w_dim, (1, 1, 1), demodulate=False, activation="linear",
                                     magnitude_beta=magnitude_beta)
 
+        if self.layered is not None:  # the head's gained channels start where an ungained head would
+            with torch.no_grad():
+                self.to_rgb.weight[1:].div_(self.layered.gain)
         # Noise bookkeeping: noise index = frame + pad_left; the right margin depends on T mod stride.
         self._pad_left = -self._w_plan(self.temporal_stride)[0][0][0] + (self.noise.length - 1) // 2
         self.num_extra_noise_frames = max(
@@ -257,7 +275,7 @@ class Generator(nn.Module):
         self.z_channels = noise_channels + (self.local.z_channels if self.local is not None else 0)
 
     def _plain_layers(self, w_dim: int, cin0: int, ch: list[int], fch: list[int], targets: dict,
-                      extra: list[int]) -> None:
+                      extra: list[int], out_channels: int) -> None:
         """The ``batchnorm`` synthesis (see the module docstring): w → every cell of the base grid, plain
         conv + BatchNorm + leaky-ReLU blocks on the same time and space plan, a linear 1×1 conv out."""
         h0, w0 = self.sizes[0]
@@ -269,7 +287,7 @@ class Generator(nn.Module):
             for k, (a, b) in enumerate(zip([cin0] + ch[:-1], ch)))
         self.frame_blocks = nn.ModuleList(PlainBlock(a, b, w_dim, kt=1, size=targets.get(("F", k)), norm=frame_norm)
                                           for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
-        self.to_rgb = nn.Conv3d(fch[-1], 3, (1, 1, 1))
+        self.to_rgb = nn.Conv3d(fch[-1], out_channels, (1, 1, 1))
         with torch.no_grad():  # start from the background colour, as rgb_offset does for the modulated head
             self.to_rgb.bias.copy_(self.rgb_offset)
 
@@ -356,6 +374,8 @@ class Generator(nn.Module):
             rgb = self.to_rgb(x)
         else:
             rgb = self.to_rgb(x, w_frames) * self.rgb_gain + self.rgb_offset.to(x.dtype)[None, :, None, None, None]
+        if self.layered is not None:
+            rgb = self.layered(rgb)
         if self.output_clamp:  # [-1, 1] forward, identity backward (straight through)
             rgb = rgb + (rgb.clamp(-1.0, 1.0) - rgb).detach()
         return rgb
