@@ -11,6 +11,7 @@ from vgtraj.models import Discriminator, Generator, count_params, spatial_plan
 from vgtraj.models.layered import LayeredFrames, band_to_rgb
 from vgtraj.models.noise import LocalNoise, TemporalNoise
 from vgtraj.raster.colors import HUE_RANGE_DEG, SAT_RANGE, VAL_RANGE
+from vgtraj.raster.config import DEFAULT_PALETTE
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -304,38 +305,39 @@ def test_band_colours_are_the_hsv_formula_and_stay_inside_the_agent_band():
 
 
 def _layered_input(agent_logit=20.0, b=2, t=3, h=20, w=12):
-    """Raw head channels: random grey and colours, the ground's layer everywhere but an 8x3 box per
-    frame given to the agent layer (logit ``agent_logit`` against the ground's bias) and a 3x3 disc to
-    the signal layer, whose yellow logit wins."""
+    """Raw head channels: random band colours; a background ground with a lane in columns 0-1 and the ego
+    in rows 16-18; the ground's layer everywhere but an 8x3 box per frame given to the agent layer (logit
+    ``agent_logit`` against the ground's bias) and a 3x3 disc to the signal layer, whose yellow wins."""
     torch.manual_seed(0)
-    out = torch.randn(b, 10, t, h, w)
-    out[:, 1:4] = torch.tensor([0.0, -20.0, -20.0]).view(1, 3, 1, 1, 1)
-    out[:, 2, :, 6:14, 4:7] = agent_logit
-    out[:, 3, :, 1:4, 8:11] = 20.0
-    out[:, 7:10, :, 1:4, 8:11] = torch.tensor([0.0, 5.0, 0.0]).view(1, 3, 1, 1, 1)
+    out = torch.randn(b, 12, t, h, w)
+    out[:, 0:3] = torch.tensor([0.0, -20.0, -20.0]).view(1, 3, 1, 1, 1)
+    out[:, 0:3, :, :, 0:2] = torch.tensor([-20.0, 20.0, -20.0]).view(1, 3, 1, 1, 1)
+    out[:, 0:3, :, 16:19, 4:7] = torch.tensor([-20.0, -20.0, 20.0]).view(1, 3, 1, 1, 1)
+    out[:, 3:6] = torch.tensor([0.0, -20.0, -20.0]).view(1, 3, 1, 1, 1)
+    out[:, 4, :, 6:14, 4:7] = agent_logit
+    out[:, 5, :, 1:4, 8:11] = 20.0
+    out[:, 9:12, :, 1:4, 8:11] = torch.tensor([0.0, 5.0, 0.0]).view(1, 3, 1, 1, 1)
     return out
 
 
 @pytest.mark.parametrize("hard", [False, True])
-def test_layered_head_paints_grey_ground_flat_band_agents_and_palette_signals(hard):
+def test_layered_head_paints_palette_ground_flat_band_agents_and_palette_signals(hard):
     """Inside the agent box every pixel shares nearly one band colour although the raw colour channels vary
-    from pixel to pixel; the signal disc is the palette's yellow; everywhere else the frame is grey (R = G = B)."""
+    from pixel to pixel; the signal disc is the palette's yellow; the ground is the palette's background,
+    lane grey and ego black where its logits say so."""
     out = _layered_input()
     frames = LayeredFrames(sigma=1.5, hard=hard, gain=1.0)(out)
     box = frames[:, :, :, 6:14, 4:7]
-    raw = band_to_rgb(out[:, 4:7])[:, :, :, 6:14, 4:7]
+    raw = band_to_rgb(out[:, 6:9])[:, :, :, 6:14, 4:7]
     spread = lambda v: v.flatten(3).std(dim=3).mean()  # noqa: E731  colour spread within each frame's box
     assert spread(box) < 0.25 * spread(raw)
-    yellow = torch.tensor([255.0, 210.0, 0.0]) / 127.5 - 1
-    torch.testing.assert_close(frames[:, :, :, 1:4, 8:11], yellow.view(1, 3, 1, 1, 1).expand(2, 3, 3, 3, 3),
-                               atol=0.05 if not hard else 1e-6, rtol=0)
-    ground = torch.ones(20, 12, dtype=torch.bool)
-    ground[6:14, 4:7] = False
-    ground[1:4, 8:11] = False
-    g = frames[..., ground]
-    torch.testing.assert_close(g[:, 0], g[:, 1])
-    torch.testing.assert_close(g[:, 1], g[:, 2])
-    torch.testing.assert_close(g[:, 0], out[:, 0][..., ground], atol=1e-6 if hard else 1e-4, rtol=0)
+    colours = {k: torch.tensor(v, dtype=torch.float32) / 127.5 - 1 for k, v in DEFAULT_PALETTE.items()}
+    tol = dict(atol=1e-6 if hard else 0.05, rtol=0)
+    at = lambda rows, cols: frames[:, :, :, rows, cols].permute(0, 2, 3, 4, 1)  # noqa: E731  [..., RGB]
+    torch.testing.assert_close(at(slice(1, 4), slice(8, 11)), colours["yellow"].expand(2, 3, 3, 3, 3), **tol)
+    torch.testing.assert_close(at(slice(None), slice(0, 2)), colours["lane"].expand(2, 3, 20, 2, 3), **tol)
+    torch.testing.assert_close(at(slice(16, 19), slice(4, 7)), colours["ego"].expand(2, 3, 3, 3, 3), **tol)
+    torch.testing.assert_close(at(slice(15, 20), slice(8, 12)), colours["background"].expand(2, 3, 5, 4, 3), **tol)
 
 
 @pytest.mark.parametrize("synthesis", ["modulated", "batchnorm"])
@@ -348,7 +350,7 @@ def test_layered_head_gain_changes_how_fast_the_layers_learn_not_where_they_star
         G = tiny_generator(synthesis=synthesis, head="layered", head_gain=gain)
         frames.append(G(z).detach())
         logits = {}
-        G.layered.register_forward_hook(lambda m, i, o, store=logits: store.update(x=i[0][:, 1:4] * m.gain))
+        G.layered.register_forward_hook(lambda m, i, o, store=logits: store.update(x=i[0][:, 3:6] * m.gain))
         G.train()
         before = (G(z), logits["x"].detach())[1]
         opt = torch.optim.Adam(G.to_rgb.parameters(), lr=1e-3)
@@ -362,16 +364,19 @@ def test_layered_head_gain_changes_how_fast_the_layers_learn_not_where_they_star
 
 def test_hard_layered_head_shows_the_likeliest_layer_and_passes_the_soft_gradient():
     """An agent logit of 4.5 against the ground's 4 is a blend in the soft head; the hard head paints the
-    box in the shared colour itself, as a logit of 20 does, and still passes gradients to every channel."""
-    soft_in = _layered_input(agent_logit=4.5).requires_grad_(True)
+    box in the shared colour itself, as a logit of 20 does, and still passes gradients to all 12 channels."""
+    soft_in = _layered_input(agent_logit=4.5)
     blended = LayeredFrames(sigma=1.5, gain=1.0)(soft_in)
     crisp = LayeredFrames(sigma=1.5, hard=True, gain=1.0)(soft_in)
     sure = LayeredFrames(sigma=1.5, gain=1.0)(_layered_input(agent_logit=20.0))
     box = (slice(None), slice(None), slice(None), slice(6, 14), slice(4, 7))
     assert (blended[box] - sure[box]).abs().amax() > 0.1
     torch.testing.assert_close(crisp[box], sure[box], atol=2e-3, rtol=0)
-    (crisp * torch.linspace(-1, 1, crisp.numel()).reshape(crisp.shape)).sum().backward()
-    assert all(soft_in.grad[:, k].abs().sum() > 0 for k in range(10))
+    torch.manual_seed(1)
+    raw = torch.randn(2, 12, 3, 20, 12, requires_grad=True)
+    hard = LayeredFrames(sigma=1.5, hard=True, gain=1.0)(raw)
+    (hard * torch.linspace(-1, 1, hard.numel()).reshape(hard.shape)).sum().backward()
+    assert all(raw.grad[:, k].abs().sum() > 0 for k in range(12))
     with pytest.raises(ValueError, match="sigma"):
         LayeredFrames(sigma=0)
     with pytest.raises(VgtrajError, match="head"):

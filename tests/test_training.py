@@ -8,6 +8,7 @@ import torch
 from test_training_fixtures import tiny_train_args, trained_run
 
 from vgtraj.errors import VgtrajError
+from vgtraj.raster.config import DEFAULT_PALETTE
 from vgtraj.shards import iter_clips
 from vgtraj.training.cli import run_train
 from vgtraj.training.generate import load_checkpoint
@@ -173,19 +174,22 @@ def test_generator_options_from_the_command_line_reach_G_typed(tmp_path):
     assert G.mapping[0].weight.shape[0] == 32  # the preset's own options (TINY_GENERATOR) still apply
 
 
-def test_layered_head_takes_its_signal_colours_from_the_raster_palette():
-    """A checkpoint of a run whose raster palette moved the signal colours rebuilds a layered G that paints
-    them, not the default palette's."""
+def test_layered_head_takes_its_colours_from_the_raster_palette():
+    """A checkpoint of a run whose raster palette moved the lane and signal colours rebuilds a layered G
+    that paints those, not the default palette's."""
     from vgtraj.training.module import build_generator
 
-    palette = {"red": [200, 0, 0], "yellow": [250, 250, 0], "green": [0, 128, 0]}
+    palette = {"lane": [180, 180, 180], "red": [200, 0, 0], "yellow": [250, 250, 0], "green": [0, 128, 0]}
     hparams = {"width_mult": 1 / 16, "noise_channels": 2, "raster": {"height": 16, "width": 12, "palette": palette},
                "generator": {"head": "layered", "filters_per_channel": 8, "w_dim": 32, "min_period": 4,
                              "max_period": 32}}
     G = build_generator(hparams)
-    want = torch.tensor([palette[k] for k in ("red", "yellow", "green")], dtype=torch.float32) / 127.5 - 1
-    torch.testing.assert_close(G.layered.signal_colours, want)
-    assert build_generator({**hparams, "raster": {"height": 16, "width": 12}}).layered.signal_colours[0, 0] == 1.0
+    pixels = lambda keys, pal: torch.tensor([pal[k] for k in keys], dtype=torch.float32) / 127.5 - 1  # noqa: E731
+    torch.testing.assert_close(G.layered.signal_colours, pixels(("red", "yellow", "green"), palette))
+    torch.testing.assert_close(G.layered.ground_colours,
+                               pixels(("background", "lane", "ego"), {**DEFAULT_PALETTE, **palette}))
+    default = build_generator({**hparams, "raster": {"height": 16, "width": 12}}).layered
+    torch.testing.assert_close(default.ground_colours[1], pixels(("lane",), DEFAULT_PALETTE)[0])
 
 
 def test_lr_decay_falls_linearly_to_zero_at_max_steps(run, tmp_path):

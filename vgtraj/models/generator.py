@@ -31,8 +31,8 @@ affine map, so clips do not depend on their batch and chunked synthesis stays ex
 (``LocalNoise``) into temporal block ``local_noise_block`` beside its input, on that block's grid (T4 at
 1/4 of the frame size in the default plan); their white noise rides in G's noise as extra channels.
 
-``head="layered"`` (``rgb`` by default, as in the reference) has the last 1×1 conv draw a grey ground, an
-agent layer in flat colours from the agent band and a signal layer in the palette's three colours, in
+``head="layered"`` (``rgb`` by default, as in the reference) has the last 1×1 conv draw the palette's
+ground colours, an agent layer in flat colours from the agent band and the palette's signal colours, in
 place of free RGB (``LayeredFrames``).
 """
 
@@ -179,7 +179,7 @@ class Generator(nn.Module):
     pixel a little past white, and G has to hold the background exactly at the edge. ``local_noise``
     maps of noise smoothed over ``local_noise_sigma`` frames enter temporal block ``local_noise_block``
     (module docstring); G's noise then has ``z_channels`` channels, ``noise_channels`` of them temporal.
-    ``head="layered"`` draws frames through ``LayeredFrames(head_sigma, head_hard, signal_colours, head_gain)``.
+    ``head="layered"`` draws frames through ``LayeredFrames(head_sigma, head_hard, head_colours, head_gain, head_ground_bias)``.
     """
 
     def __init__(self, height: int = 96, width: int = 54, width_mult: float = 1.0, noise_channels: int = 8,
@@ -192,7 +192,7 @@ class Generator(nn.Module):
                  rgb_offset: tuple[float, float, float] | None = None, synthesis: str = "modulated",
                  output_clamp: bool = False, norm: str = "batch", local_noise: int = 0,
                  local_noise_block: int = 4, local_noise_sigma: float = 16.0, head: str = "rgb",
-                 head_sigma: float = 1.5, head_hard: bool = False, signal_colours=None, head_gain: float = 8.0,
+                 head_sigma: float = 1.5, head_hard: bool = False, head_colours: dict | None = None, head_gain: float = 8.0,
                  head_ground_bias: float = 4.0):
         super().__init__()
         if synthesis not in ("modulated", "batchnorm"):
@@ -203,7 +203,7 @@ class Generator(nn.Module):
         self.norm = norm
         if head not in ("rgb", "layered"):
             raise VgtrajError(f"generator head must be 'rgb' or 'layered', got {head!r}")
-        self.layered = LayeredFrames(head_sigma, head_hard, signal_colours, head_gain, head_ground_bias) if head == "layered" else None
+        self.layered = LayeredFrames(head_sigma, head_hard, head_colours, head_gain, head_ground_bias) if head == "layered" else None
         out_channels = 3 if self.layered is None else LAYERED_CHANNELS
         self.output_clamp = output_clamp
         if height < 1 or width < 1:
@@ -219,8 +219,8 @@ class Generator(nn.Module):
         # whiten the canvas (`vgtraj bench capacity` stalled at the mean image). Starting from the
         # background, G only has to paint what differs from it.
         offset = torch.tensor(rgb_offset or (0.0, 0.0, 0.0), dtype=torch.float32)
-        if self.layered is not None:  # the grey channel starts at the background's level, the logits at 0
-            offset = torch.cat([offset.mean()[None], torch.zeros(LAYERED_CHANNELS - 1)])
+        if self.layered is not None:  # the layered head's logits start at 0 (its own biases set the background)
+            offset = torch.zeros(LAYERED_CHANNELS)
         self.register_buffer("rgb_offset", offset, persistent=False)
         ch = [max(1, round(c * width_mult)) for c in temporal_channels]
         fch = [max(1, round(c * width_mult)) for c in frame_channels]
@@ -263,7 +263,7 @@ class Generator(nn.Module):
 
         if self.layered is not None:  # the head's gained channels start where an ungained head would
             with torch.no_grad():
-                self.to_rgb.weight[1:].div_(self.layered.gain)
+                self.to_rgb.weight.div_(self.layered.gain)
         # Noise bookkeeping: noise index = frame + pad_left; the right margin depends on T mod stride.
         self._pad_left = -self._w_plan(self.temporal_stride)[0][0][0] + (self.noise.length - 1) // 2
         self.num_extra_noise_frames = max(

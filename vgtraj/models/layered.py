@@ -1,36 +1,37 @@
-"""The layered head: G draws a frame as the renderer does, a grey ground under agents and signals.
+"""The layered head: G draws a frame as the renderer does, from the palette's ground colours, agents
+in flat band colours and the palette's signals.
 
-Why. A real frame holds few colours: a grey ground (white background, grey lanes, the black ego),
-agents as boxes of one flat colour each, drawn at random from an HSV band (the clip contract,
-``vgtraj/raster/colors.py``), and signal discs in three palette colours. The detector keeps only
-blobs of one flat colour. A plain RGB head has to settle every pixel's colour on its own, and in a
-short run it paints the mean of the agents it has seen at a place: pale blobs whose hue drifts across
-them, which the detector cuts into specks (docs/learning.md, sessions 24-27). An RGB head beside an
-agent layer does the same: G keeps painting with the RGB, whose gradient is the easier path, and
-leaves the layer shut (session 28). So here G's last 1×1 conv gives per pixel a grey level, three
-layer logits (ground, agent, signal; softmax), three agent-band coordinates and three signal logits.
+Why. A real frame holds few colours: the ground (white background, grey lanes, the black ego), agents
+as boxes of one flat colour each, drawn at random from an HSV band (the clip contract,
+``vgtraj/raster/colors.py``), and signal discs in three palette colours. The detector keeps only blobs
+of one flat colour. A plain RGB head has to settle every pixel's colour on its own, and in a short run
+it paints the mean of the agents it has seen at a place: pale blobs whose hue drifts across them, which
+the detector cuts into specks (docs/learning.md, sessions 24-27). So G's last 1×1 conv gives, per pixel,
+three ground logits (background, lane, ego), three layer logits (ground, agent, signal), three
+agent-band coordinates and three signal logits, each set through a softmax onto its palette colours.
 The agent colour is averaged over the agent layer's neighbourhood (a normalised Gaussian, per frame),
 so the pixels of one blob share one colour, and mapped into the band, so every agent G paints is one
-the detector could keep. Colour can enter a frame only through the two layers.
+the detector could keep.
 
-The logits and band coordinates are G's conv output times ``gain`` (G starts their weights divided by
-it, so the first frames are the same): G's Adam moves a weight by about its learning rate per step,
-and at the demo's 2e-4 the layers stayed shut for 250 iterations (the agent layer's largest share of
-a pixel 0.10, session 28) while the grey ground drew agents as dark smudges; ``gain`` = 8 lets the
-layers move eight times as fast as the grey.
+What did not work on the way (session 28, the demo at 750 iterations). An agent mask over G's ordinary
+RGB: the mask never opened, the RGB painting the usual pale blobs. A free grey level as the ground:
+with one seed in three the agent layer never opened, and G drew the agents as dark grey smudges.
+Logits taken as G's raw output: the layers stayed shut for 250 iterations, since G's Adam moves a
+weight by about its learning rate (2e-4) per step and a layer had to move its logit by the ground's
+bias of 4. So every channel is G's conv output times ``gain`` (G divides their initial weights by it,
+so the first frames are the same and the head learns ``gain`` times as fast).
 
-Measured on the demo (session 28, docs/learning.md; `--model.generator.head layered` on the demo preset,
-750 iterations, read as the final report reads it): where the agent layer opens (seeds 0 and 2), the
-agents are one flat colour (patch colour spread 19 against 24-42 with the RGB head) with few unknown
-blobs, but still small and soft-edged, and all of one blue; with seed 1 the layer never opened and G
-drew the agents as dark grey smudges with the ground's grey, which the detector does not count (no
-agents at all). So it is an option, not the demo's head.
+Measured (the demo preset with ``head: layered``, 750 iterations, read as the final report reads it;
+docs/learning.md, session 28): with seed 1 the best demo run yet (agents 1.17× the real count per frame,
+detected agents 3.24 m² against the RGB head's 1.44-2.16, mean JSD 0.370); with seed 0 the ego vanished
+(present in 1 % of frames), G painting it in a mix of agent and signal colours. An option, then, not
+the demo's head: it opens the way to the renderer's own colours, and one seed in three still fails.
 
 ``hard`` shows D and the detector each pixel's most likely layer and signal (crisp edges, as the
-renderer draws them) and passes the gradient through the softmax (straight through). On the demo (seed
-0) it drew crisp agent-coloured specks and thin lines, 0.68× the real agents per frame, since D sees
-nothing of a layer until it wins a pixel. Everything is
-per frame and per pixel neighbourhood, so chunked synthesis stays exact.
+renderer draws them) and passes the gradient through the softmax (straight through). On the demo it
+drew crisp agent-coloured specks and thin lines, 0.68× the real agents per frame (session 28, with the
+grey ground): D sees nothing of a layer until it wins a pixel. Everything is per frame and per pixel
+neighbourhood, so chunked synthesis stays exact.
 """
 
 from __future__ import annotations
@@ -44,8 +45,10 @@ from torch import nn
 from vgtraj.raster.colors import HUE_RANGE_DEG, SAT_RANGE, VAL_RANGE
 from vgtraj.raster.config import DEFAULT_PALETTE
 
-CHANNELS = 10  # grey, 3 layer logits, 3 band coordinates, 3 signal logits
+CHANNELS = 12  # 3 ground logits, 3 layer logits, 3 band coordinates, 3 signal logits
+GROUNDS = ("background", "lane", "ego")
 SIGNALS = ("red", "yellow", "green")
+BACKGROUND_BIAS = 4.0  # softmax(4, 0, 0): the ground starts 0.96 background, as most of a real frame is
 
 
 def band_to_rgb(coords: torch.Tensor) -> torch.Tensor:
@@ -64,32 +67,42 @@ def band_to_rgb(coords: torch.Tensor) -> torch.Tensor:
     return rgb * 2.0 - 1.0
 
 
+def palette_colours(palette: dict | None = None) -> dict[str, list[float]]:
+    """The head's six palette colours as RGB in [-1, 1], from a raster palette (the default's where it
+    names none)."""
+    palette = {**DEFAULT_PALETTE, **(palette or {})}
+    return {k: [float(c) / 127.5 - 1.0 for c in palette[k]] for k in GROUNDS + SIGNALS}
+
+
 def _straight_through(p: torch.Tensor, dim: int) -> torch.Tensor:
     """One-hot of the argmax along ``dim`` in the forward pass, the gradient of ``p`` in the backward."""
     hard = F.one_hot(p.argmax(dim), p.shape[dim]).movedim(-1, dim).to(p.dtype)
     return p + (hard - p).detach()
 
 
+def _paint(p: torch.Tensor, colours: torch.Tensor) -> torch.Tensor:
+    """[B, K, T, H, W] weights over K colours [K, 3] -> [B, 3, T, H, W]."""
+    return torch.einsum("bkthw,kc->bcthw", p, colours.to(p.dtype))
+
+
 class LayeredFrames(nn.Module):
-    """[B, 10, T, H, W] from G's last conv -> [B, 3, T, H, W] frames in [-1, 1] (module docstring).
+    """[B, 12, T, H, W] from G's last conv -> [B, 3, T, H, W] frames in [-1, 1] (module docstring).
 
     ``sigma`` (pixels) is the reach of the agent colour's averaging: about half a car's width at the
     frame's scale, so one blob shares one colour and two agents a car apart keep their own.
-    ``signal_colours``: the palette's red, yellow and green as [3, 3] RGB in [-1, 1] (default palette
-    if None)."""
+    ``colours``: ``palette_colours`` of the run's raster palette (the default palette's if None).
+    ``ground_bias``: the ground layer's logit bias against the agent and signal layers."""
 
-    def __init__(self, sigma: float = 1.5, hard: bool = False, signal_colours=None, gain: float = 8.0,
+    def __init__(self, sigma: float = 1.5, hard: bool = False, colours: dict | None = None, gain: float = 8.0,
                  ground_bias: float = 4.0):
         super().__init__()
-        self.ground_bias = float(ground_bias)
-        self.gain = float(gain)
         if not sigma > 0:
             raise ValueError(f"layered head sigma must be > 0, got {sigma}")
-        self.hard = hard
-        if signal_colours is None:
-            signal_colours = [[c / 127.5 - 1.0 for c in DEFAULT_PALETTE[k]] for k in SIGNALS]
-        self.register_buffer("signal_colours", torch.tensor(signal_colours, dtype=torch.float32).view(3, 3),
-                             persistent=False)
+        self.hard, self.gain, self.ground_bias = hard, float(gain), float(ground_bias)
+        colours = colours or palette_colours()
+        for name, keys in (("ground_colours", GROUNDS), ("signal_colours", SIGNALS)):
+            self.register_buffer(name, torch.tensor([colours[k] for k in keys], dtype=torch.float32),
+                                 persistent=False)
         self.radius = max(1, math.ceil(2.5 * sigma))
         taps = torch.arange(-self.radius, self.radius + 1, dtype=torch.float32)
         g = torch.exp(-0.5 * (taps / sigma) ** 2)
@@ -104,19 +117,23 @@ class LayeredFrames(nn.Module):
         y = F.conv2d(y, g.view(1, 1, 1, -1).expand(c, 1, 1, -1).contiguous(), padding=(0, self.radius), groups=c)
         return y.reshape(b, t, c, h, w).transpose(1, 2)
 
+    def _softmax(self, out: torch.Tensor, first: int, bias: float) -> torch.Tensor:
+        """Softmax over channels [first, first + 3) of G's raw output, gained, the first one biased."""
+        b = torch.tensor([bias, 0.0, 0.0], dtype=out.dtype, device=out.device).view(1, 3, 1, 1, 1)
+        return torch.softmax(out[:, first: first + 3] * self.gain + b, dim=1)
+
     def layers(self, out: torch.Tensor) -> torch.Tensor:
         """Per-pixel probabilities of ground, agent and signal [B, 3, T, H, W] (soft), from G's raw conv
         output ``out``."""
-        bias = torch.tensor([self.ground_bias, 0.0, 0.0], dtype=out.dtype, device=out.device).view(1, 3, 1, 1, 1)
-        return torch.softmax(out[:, 1:4] * self.gain + bias, dim=1)
+        return self._softmax(out, 3, self.ground_bias)
 
     def forward(self, out: torch.Tensor) -> torch.Tensor:
-        grey = out[:, 0:1].expand(-1, 3, -1, -1, -1)
+        ground = self._softmax(out, 0, BACKGROUND_BIAS)
         layer = self.layers(out)
         agent = layer[:, 1:2]
-        colour = self._blur(agent * band_to_rgb(out[:, 4:7] * self.gain)) / (self._blur(agent) + 1e-4)
-        signal = torch.softmax(out[:, 7:10] * self.gain, dim=1)
+        colour = self._blur(agent * band_to_rgb(out[:, 6:9] * self.gain)) / (self._blur(agent) + 1e-4)
+        signal = self._softmax(out, 9, 0.0)
         if self.hard:
-            layer, signal = _straight_through(layer, 1), _straight_through(signal, 1)
-        signal_rgb = torch.einsum("bktwh,kc->bctwh", signal, self.signal_colours.to(out.dtype))
-        return layer[:, 0:1] * grey + layer[:, 1:2] * colour + layer[:, 2:3] * signal_rgb
+            layer, signal, ground = (_straight_through(p, 1) for p in (layer, signal, ground))
+        return (layer[:, 0:1] * _paint(ground, self.ground_colours) + layer[:, 1:2] * colour
+                + layer[:, 2:3] * _paint(signal, self.signal_colours))

@@ -39,9 +39,10 @@ def build_generator(hparams) -> torch.nn.Module:
     kwargs = dict(_parsed_values(hparams.get("generator")) or {})
     background = (raster.get("palette") or {}).get("background", (255, 255, 255))
     kwargs.setdefault("rgb_offset", tuple(float(c) / 127.5 - 1.0 for c in background))
-    palette = raster.get("palette") or {}
-    if kwargs.get("head") == "layered" and all(k in palette for k in ("red", "yellow", "green")):
-        kwargs.setdefault("signal_colours", [[float(c) / 127.5 - 1.0 for c in palette[k]] for k in ("red", "yellow", "green")])
+    if kwargs.get("head") == "layered":
+        from vgtraj.models.layered import palette_colours
+
+        kwargs.setdefault("head_colours", palette_colours(raster.get("palette")))
     return Generator(height=int(raster["height"]), width=int(raster["width"]), width_mult=hparams["width_mult"],
                      noise_channels=hparams["noise_channels"], **kwargs)
 
