@@ -102,3 +102,7 @@ def test_blur_keeps_mass_spreads_edges_and_is_off_at_zero():
     v = x.clone().requires_grad_(True)
     (grad,) = torch.autograd.grad(blur_video(v, 1.5)[..., 0, 0].sum(), v)
     assert grad[..., 0, 0].sum() > 0 and grad[..., 20, 15].abs().sum() == 0  # local, differentiable
+    edge = torch.zeros(1, 1, 1, 12, 12)
+    edge[..., :4, :4] = 1.0  # a box in the corner: zeros outside the frame take some of its mass
+    kept = blur_video(edge, 1.5, radius=2, padding="constant")
+    assert kept.sum() < 0.95 * edge.sum() and kept[..., 6, 6] == 0 and kept[..., 5, 3] > 0  # 2 px reach

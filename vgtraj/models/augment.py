@@ -122,8 +122,10 @@ def augment_video(video: torch.Tensor, config: AugmentConfig | None = None,
     return x
 
 
-def blur_video(x: torch.Tensor, sigma: float) -> torch.Tensor:
-    """Spatial Gaussian blur (σ in pixels, reflect-padded) of [B,C,T,H,W]; σ <= 0 returns ``x``.
+def blur_video(x: torch.Tensor, sigma: float, radius: int | None = None, padding: str = "reflect") -> torch.Tensor:
+    """Spatial Gaussian blur (σ in pixels; taps out to ``radius`` pixels, 3σ if None; padded by ``padding``:
+    ``reflect``, or ``constant`` for zeros outside the frame) of [B,C,T,H,W], frame by frame; σ <= 0
+    returns ``x``.
 
     Blurring both real and generated clips early in training (StyleGAN3's fading D-input blur) makes D
     judge the coarse layout first, lanes and boxes, before the exact colours and hard edges of the
@@ -131,13 +133,15 @@ def blur_video(x: torch.Tensor, sigma: float) -> torch.Tensor:
     """
     if sigma <= 0:
         return x
-    radius = max(1, min(int(3 * sigma + 0.5), (min(x.shape[-2:]) - 1)))
+    radius = max(1, int(3 * sigma + 0.5)) if radius is None else radius
+    if padding == "reflect":  # reflection needs a frame wider than the kernel's reach
+        radius = max(1, min(radius, min(x.shape[-2:]) - 1))
     taps = torch.arange(-radius, radius + 1, device=x.device, dtype=torch.float32)
     kernel = torch.exp(-0.5 * (taps / sigma) ** 2)
     kernel = (kernel / kernel.sum()).to(x.dtype)
     b, c, t, h, w = x.shape
     y = x.transpose(1, 2).reshape(b * t * c, 1, h, w)
-    y = torch.nn.functional.pad(y, (radius, radius, radius, radius), mode="reflect")
+    y = torch.nn.functional.pad(y, (radius, radius, radius, radius), mode=padding)
     y = torch.nn.functional.conv2d(y, kernel.view(1, 1, -1, 1))
     y = torch.nn.functional.conv2d(y, kernel.view(1, 1, 1, -1))
     return y.view(b, t, c, h, w).transpose(1, 2)

@@ -179,7 +179,8 @@ class Generator(nn.Module):
     pixel a little past white, and G has to hold the background exactly at the edge. ``local_noise``
     maps of noise smoothed over ``local_noise_sigma`` frames enter temporal block ``local_noise_block``
     (module docstring); G's noise then has ``z_channels`` channels, ``noise_channels`` of them temporal.
-    ``head="layered"`` draws frames through ``LayeredFrames(head_sigma, head_hard, head_colours, head_gain, head_ground_bias)``.
+    ``head="layered"`` draws frames through ``LayeredFrames(head_sigma, head_hard, head_colours, head_gain,
+    head_ground_bias)``.
     """
 
     def __init__(self, height: int = 96, width: int = 54, width_mult: float = 1.0, noise_channels: int = 8,
@@ -192,8 +193,8 @@ class Generator(nn.Module):
                  rgb_offset: tuple[float, float, float] | None = None, synthesis: str = "modulated",
                  output_clamp: bool = False, norm: str = "batch", local_noise: int = 0,
                  local_noise_block: int = 4, local_noise_sigma: float = 16.0, head: str = "rgb",
-                 head_sigma: float = 1.5, head_hard: bool = False, head_colours: dict | None = None, head_gain: float = 8.0,
-                 head_ground_bias: float = 4.0):
+                 head_sigma: float = 1.5, head_hard: bool = False, head_colours: dict | None = None,
+                 head_gain: float = 8.0, head_ground_bias: float = 4.0):
         super().__init__()
         if synthesis not in ("modulated", "batchnorm"):
             raise VgtrajError(f"generator synthesis must be 'modulated' or 'batchnorm', got {synthesis!r}")
@@ -203,7 +204,8 @@ class Generator(nn.Module):
         self.norm = norm
         if head not in ("rgb", "layered"):
             raise VgtrajError(f"generator head must be 'rgb' or 'layered', got {head!r}")
-        self.layered = LayeredFrames(head_sigma, head_hard, head_colours, head_gain, head_ground_bias) if head == "layered" else None
+        self.layered = (LayeredFrames(head_sigma, head_hard, head_colours, head_gain, head_ground_bias)
+                        if head == "layered" else None)
         out_channels = 3 if self.layered is None else LAYERED_CHANNELS
         self.output_clamp = output_clamp
         if height < 1 or width < 1:
@@ -258,8 +260,8 @@ class Generator(nn.Module):
             self.frame_blocks = nn.ModuleList(
                 SynthesisBlock(a, b, kt=1, size=targets.get(("F", k)), **block)
                 for k, (a, b) in enumerate(zip([ch[-1]] + fch[:-1], fch)))
-            self.to_rgb = ModConv3d(fch[-1], out_channels, w_dim, (1, 1, 1), demodulate=False, activation="linear",
-                                    magnitude_beta=magnitude_beta)
+            self.to_rgb = ModConv3d(fch[-1], out_channels, w_dim, (1, 1, 1), demodulate=False,
+                                    activation="linear", magnitude_beta=magnitude_beta)
 
         if self.layered is not None:  # the head's gained channels start where an ungained head would
             with torch.no_grad():

@@ -27,8 +27,8 @@ detected agents 3.24 m² against the RGB head's 1.44-2.16, mean JSD 0.370); with
 (present in 1 % of frames), G painting it in a mix of agent and signal colours. An option, then, not
 the demo's head: it opens the way to the renderer's own colours, and one seed in three still fails.
 
-``hard`` shows D and the detector each pixel's most likely layer and signal (crisp edges, as the
-renderer draws them) and passes the gradient through the softmax (straight through). On the demo it
+``hard`` shows D and the detector each pixel's most likely ground, layer and signal (crisp edges, as
+the renderer draws them) and passes the gradient through the softmax (straight through). On the demo it
 drew crisp agent-coloured specks and thin lines, 0.68× the real agents per frame (session 28, with the
 grey ground): D sees nothing of a layer until it wins a pixel. Everything is per frame and per pixel
 neighbourhood, so chunked synthesis stays exact.
@@ -42,6 +42,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from vgtraj.models.augment import blur_video
 from vgtraj.raster.colors import HUE_RANGE_DEG, SAT_RANGE, VAL_RANGE
 from vgtraj.raster.config import DEFAULT_PALETTE
 
@@ -103,19 +104,12 @@ class LayeredFrames(nn.Module):
         for name, keys in (("ground_colours", GROUNDS), ("signal_colours", SIGNALS)):
             self.register_buffer(name, torch.tensor([colours[k] for k in keys], dtype=torch.float32),
                                  persistent=False)
-        self.radius = max(1, math.ceil(2.5 * sigma))
-        taps = torch.arange(-self.radius, self.radius + 1, dtype=torch.float32)
-        g = torch.exp(-0.5 * (taps / sigma) ** 2)
-        self.register_buffer("taps", g / g.sum(), persistent=False)
+        self.sigma, self.radius = float(sigma), max(1, math.ceil(2.5 * sigma))
 
     def _blur(self, x: torch.Tensor) -> torch.Tensor:
-        """Separable Gaussian over H and W of [B, C, T, H, W], per frame, zero outside the frame."""
-        b, c, t, h, w = x.shape
-        g = self.taps.to(x.dtype)
-        y = x.transpose(1, 2).reshape(b * t, c, h, w)
-        y = F.conv2d(y, g.view(1, 1, -1, 1).expand(c, 1, -1, 1).contiguous(), padding=(self.radius, 0), groups=c)
-        y = F.conv2d(y, g.view(1, 1, 1, -1).expand(c, 1, 1, -1).contiguous(), padding=(0, self.radius), groups=c)
-        return y.reshape(b, t, c, h, w).transpose(1, 2)
+        """Gaussian over H and W, per frame, zero outside the frame (so the normalised average below
+        weighs only what lies inside it)."""
+        return blur_video(x, self.sigma, radius=self.radius, padding="constant")
 
     def _softmax(self, out: torch.Tensor, first: int, bias: float) -> torch.Tensor:
         """Softmax over channels [first, first + 3) of G's raw output, gained, the first one biased."""
