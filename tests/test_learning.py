@@ -206,3 +206,33 @@ def test_grey_coverage_leaves_coloured_pixels_to_the_discriminator():
     assert coverage_penalty(coloured, real, grey_only=True) == 0
     assert coverage_penalty(coloured, real) > 0
     assert torch.isclose(coverage_penalty(grey, real, grey_only=True), coverage_penalty(grey, real))
+
+
+def test_category_pull_frees_a_pixel_stuck_in_a_saturated_wrong_layer():
+    """A fake whose ego box sits firmly in the agent layer: the L1 pull on its frames barely moves the
+    layer logits there (the gradient goes through p(1 - p)), the category pull moves them towards the
+    ground's ego with a gradient of order one, and a fake drawing its real clip's categories costs about
+    nothing."""
+    from vgtraj.models.layered import LayeredFrames
+    from vgtraj.training.module import category_pull_penalty, coverage_penalty
+
+    head = LayeredFrames(sigma=1.5, gain=1.0)
+    real_in = torch.zeros(1, 12, 2, 16, 10)
+    real_in[:, 3] = real_in[:, 0] = 20.0  # all ground, background but the ego box
+    real_in[:, 0:3, :, 6:10, 4:6] = torch.tensor([-20.0, -20.0, 20.0]).view(1, 3, 1, 1, 1)
+    real = LayeredFrames(sigma=1.5, hard=True, gain=1.0)(real_in).detach()
+    pairs = (torch.tensor([0]), torch.tensor([0]))
+    stuck = real_in.clone()
+    stuck[:, 4, :, 6:10, 4:6] = 30.0  # the ego's box drawn in the agent layer, saturated
+
+    def grad(loss):
+        x = stuck.clone().requires_grad_(True)
+        loss(x).backward()
+        return x.grad[:, 3:5, :, 6:10, 4:6]  # the ground and agent layer logits in the box
+
+    l1_push = grad(lambda x: coverage_penalty(head(x), real, pairs=pairs)).abs().amax()
+    pull = grad(lambda x: category_pull_penalty(head.log_categories(x), real, head, pairs))
+    pixels = 2 * 16 * 10
+    assert (pull[:, 1] > 0.5 / pixels).all() and (pull[:, 0] < -0.5 / pixels).all()  # agent down, ground up
+    assert l1_push < 0.01 * pull.abs().amin()
+    assert category_pull_penalty(head.log_categories(real_in), real, head, pairs) < 1e-6

@@ -383,6 +383,36 @@ def test_hard_layered_head_shows_the_likeliest_layer_and_passes_the_soft_gradien
         tiny_generator(head="palette")
 
 
+def test_layered_head_reads_back_the_categories_it_draws():
+    """``categories`` of what the hard head paints is the argmax of ``log_categories``: the lane, the ego,
+    the background, the agent box (a band colour, never a palette one) and the yellow disc; the soft
+    probabilities over the seven categories sum to one."""
+    from vgtraj.models.layered import CATEGORIES
+
+    head = LayeredFrames(sigma=1.5, hard=True, gain=1.0)
+    out = _layered_input(agent_logit=20.0)
+    log_p = head.log_categories(out)
+    torch.testing.assert_close(log_p.logsumexp(dim=1), torch.zeros(2, 3, 20, 12), atol=1e-5, rtol=0)
+    read = head.categories(head(out))
+    assert torch.equal(read, log_p.argmax(dim=1))
+    at = lambda name: CATEGORIES.index(name)  # noqa: E731
+    assert (read[:, :, 6:14, 4:7] == at("agent")).all() and (read[:, :, 1:4, 8:11] == at("yellow")).all()
+    assert (read[:, :, 16:19, 4:7] == at("ego")).all() and (read[:, :, :, 0:2] == at("lane")).all()
+    assert (read[:, :, 15:20, 8:12] == at("background")).all()
+    assert torch.equal(head.categories(head(out) + 0.015), read)  # a rounding off a palette colour is still it
+
+
+def test_generator_gives_categories_only_with_the_layered_head():
+    """G(z, categories=True) is the same clip as G(z) plus [B, 7, T, H, W] log-probabilities; the RGB head
+    has none to give and says what to set."""
+    G = tiny_generator(head="layered").eval()
+    z = noise(G, 2, 4, 0)
+    video, log_p = G(z, categories=True)
+    assert torch.equal(video, G(z)) and log_p.shape == (2, 7, *video.shape[2:])
+    with pytest.raises(VgtrajError, match="head layered"):
+        tiny_generator()(z, categories=True)
+
+
 @pytest.mark.parametrize("square", [True, False])
 @pytest.mark.parametrize("hw,frames,clip", [((96, 54), 16, 16), ((58, 32), 32, 32), ((32, 18), 16, 12)])
 def test_discriminator_one_logit_per_clip(hw, frames, clip, square):

@@ -386,3 +386,26 @@ def test_coverage_is_part_of_the_g_step_and_logged(run, tmp_path):
     assert any(not torch.equal(base[k], covered[k]) for k in base)
     logged = [float(r["loss/coverage"]) for r in csv.DictReader(open(root / "metrics.csv")) if r.get("loss/coverage")]
     assert len(logged) == 2 and all(np.isfinite(v) and v > 0 for v in logged)
+
+
+def test_category_pull_is_part_of_the_g_step_and_needs_the_layered_head(run, tmp_path):
+    """model.category_pull: with the layered head, G's loss gains the pull (G trains differently from the same
+    seed without it) and every step logs it; with the RGB head the model says what to set."""
+    import json
+
+    from test_training_fixtures import TINY_GENERATOR
+
+    from vgtraj.training.module import VideoGAN
+
+    layered = json.dumps({**json.loads(TINY_GENERATOR), "head": "layered"})
+    roots = {pull: tmp_path / f"pull{pull}" for pull in ("0", "1")}
+    for pull, root in roots.items():
+        run_train(tiny_train_args(run.parent / "shards", root, max_steps=2,
+                                  extra=["--model.generator", layered, "--model.category_pull", pull]))
+    base, pulled = (weights(load_checkpoint(r / "checkpoints" / "iter-0000002.ckpt"), "G.") for r in roots.values())
+    assert any(not torch.equal(base[k], pulled[k]) for k in base)
+    logged = [float(r["loss/categories"]) for r in csv.DictReader(open(roots["1"] / "metrics.csv"))
+              if r.get("loss/categories")]
+    assert len(logged) == 2 and all(np.isfinite(v) and v > 0 for v in logged)
+    with pytest.raises(VgtrajError, match="generator.head layered"):
+        VideoGAN(raster={"height": 24, "width": 16, "fps": 10.0}, category_pull=1.0)

@@ -336,10 +336,12 @@ class Generator(nn.Module):
         return ws, wr
 
     def _synthesize(self, ws: list[torch.Tensor], wr: list[Range], start: int, num_frames: int,
-                    z: torch.Tensor) -> torch.Tensor:
+                    z: torch.Tensor, categories: bool = False):
         """Frames [start, start+T) from a w pyramid and G's noise ``z`` (whose local channels, if any, feed
         the local maps; noise index = frame + ``_pad_left``); ``start`` must be a multiple of the temporal
-        stride."""
+        stride. With ``categories``, (frames, the layered head's ``log_categories``)."""
+        if categories and self.layered is None:
+            raise VgtrajError("pixel categories come from the layered head: set generator.head layered")
         blocks = [(lo + start, hi + start) for lo, hi in block_ranges(num_frames, self.levels)]
 
         def w_at(j: int, lo: int, hi: int) -> torch.Tensor:
@@ -376,17 +378,19 @@ class Generator(nn.Module):
             rgb = self.to_rgb(x)
         else:
             rgb = self.to_rgb(x, w_frames) * self.rgb_gain + self.rgb_offset.to(x.dtype)[None, :, None, None, None]
+        out = rgb
         if self.layered is not None:
-            rgb = self.layered(rgb)
+            rgb = self.layered(out)
         if self.output_clamp:  # [-1, 1] forward, identity backward (straight through)
             rgb = rgb + (rgb.clamp(-1.0, 1.0) - rgb).detach()
-        return rgb
+        return (rgb, self.layered.log_categories(out)) if categories else rgb
 
-    def forward(self, z: torch.Tensor) -> torch.Tensor:
-        """z [B, z_channels, T + num_extra_noise_frames] → video [B, 3, T, H, W]."""
+    def forward(self, z: torch.Tensor, categories: bool = False):
+        """z [B, z_channels, T + num_extra_noise_frames] → video [B, 3, T, H, W]; with ``categories`` (the
+        layered head only), (video, each pixel's category log-probabilities [B, 7, T, H, W])."""
         num_frames = self.num_frames_for(z)
         ws, wr = self._w_pyramid(z, num_frames)
-        return self._synthesize(ws, wr, 0, num_frames, z)
+        return self._synthesize(ws, wr, 0, num_frames, z, categories)
 
     def synthesize_chunks(self, z: torch.Tensor, chunk_frames: int = 256) -> Iterator[torch.Tensor]:
         """G(z) in pieces of ≈chunk_frames (rounded to the temporal stride), memory bounded by the chunk.

@@ -49,6 +49,8 @@ from vgtraj.raster.config import DEFAULT_PALETTE
 CHANNELS = 12  # 3 ground logits, 3 layer logits, 3 band coordinates, 3 signal logits
 GROUNDS = ("background", "lane", "ego")
 SIGNALS = ("red", "yellow", "green")
+CATEGORIES = GROUNDS + ("agent",) + SIGNALS  # what a pixel of a rendered frame is: its log-probabilities' order
+PALETTE_TOLERANCE = 0.02  # in [-1, 1] pixels (2.5 uint8 levels): a real pixel this near a palette colour is it
 BACKGROUND_BIAS = 4.0  # softmax(4, 0, 0): the ground starts 0.96 background, as most of a real frame is
 
 
@@ -111,15 +113,36 @@ class LayeredFrames(nn.Module):
         weighs only what lies inside it)."""
         return blur_video(x, self.sigma, radius=self.radius, padding="constant")
 
-    def _softmax(self, out: torch.Tensor, first: int, bias: float) -> torch.Tensor:
-        """Softmax over channels [first, first + 3) of G's raw output, gained, the first one biased."""
+    def _logits(self, out: torch.Tensor, first: int, bias: float) -> torch.Tensor:
+        """Channels [first, first + 3) of G's raw output, gained, the first one biased."""
         b = torch.tensor([bias, 0.0, 0.0], dtype=out.dtype, device=out.device).view(1, 3, 1, 1, 1)
-        return torch.softmax(out[:, first: first + 3] * self.gain + b, dim=1)
+        return out[:, first: first + 3] * self.gain + b
+
+    def _softmax(self, out: torch.Tensor, first: int, bias: float) -> torch.Tensor:
+        return torch.softmax(self._logits(out, first, bias), dim=1)
 
     def layers(self, out: torch.Tensor) -> torch.Tensor:
         """Per-pixel probabilities of ground, agent and signal [B, 3, T, H, W] (soft), from G's raw conv
         output ``out``."""
         return self._softmax(out, 3, self.ground_bias)
+
+    def log_categories(self, out: torch.Tensor) -> torch.Tensor:
+        """[B, 7, T, H, W] log-probabilities of each pixel's category (``CATEGORIES``) as the soft head
+        draws it: a ground colour is the ground layer's share times that colour's, a signal likewise."""
+        ground = F.log_softmax(self._logits(out, 0, BACKGROUND_BIAS), dim=1)
+        layer = F.log_softmax(self._logits(out, 3, self.ground_bias), dim=1)
+        signal = F.log_softmax(self._logits(out, 9, 0.0), dim=1)
+        return torch.cat([layer[:, 0:1] + ground, layer[:, 1:2], layer[:, 2:3] + signal], dim=1)
+
+    def categories(self, pixels: torch.Tensor) -> torch.Tensor:
+        """[B, T, H, W] category index (``CATEGORIES``) of each pixel of rendered frames [B, 3, T, H, W] in
+        [-1, 1]: the palette colour it matches (every channel within ``PALETTE_TOLERANCE``), else agent (the
+        renderer keeps every agent colour far from the palette, ``vgtraj/raster/colors.py``)."""
+        palette = torch.cat([self.ground_colours, self.signal_colours]).to(pixels.dtype)
+        gap = (pixels[:, None] - palette.view(1, 6, 3, *[1] * (pixels.ndim - 2))).abs().amax(dim=2)
+        nearest, index = gap.min(dim=1)
+        index = torch.where(index < len(GROUNDS), index, index + 1)  # the agent sits between ground and signals
+        return torch.where(nearest <= PALETTE_TOLERANCE, index, torch.full_like(index, len(GROUNDS)))
 
     def forward(self, out: torch.Tensor) -> torch.Tensor:
         ground = self._softmax(out, 0, BACKGROUND_BIAS)

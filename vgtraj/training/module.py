@@ -103,8 +103,24 @@ def _grey_weight(x: torch.Tensor) -> torch.Tensor:
 COVERAGE_MATCHES = ("nearest", "assignment")
 
 
+def coverage_pairs(fake: torch.Tensor, real: torch.Tensor, match: str = "nearest") -> tuple[torch.Tensor, torch.Tensor]:
+    """(fake indices, real indices) of the clips each real clip pulls, in real-clip order, by least L1
+    (``coverage_penalty`` says what ``match`` does)."""
+    if match not in COVERAGE_MATCHES:
+        raise VgtrajError(f"coverage match must be one of {COVERAGE_MATCHES}, got {match!r}")
+    with torch.no_grad():  # the choice needs no gradient, and all pairs at once would hold B² clips in the graph
+        dist = torch.cdist(fake.flatten(1).float(), real.flatten(1).float(), p=1)
+        if match == "assignment":
+            from scipy.optimize import linear_sum_assignment
+
+            fakes, reals = (torch.as_tensor(i, device=fake.device) for i in linear_sum_assignment(dist.cpu().numpy()))
+            order = reals.argsort()  # pairs in real-clip order, as the nearest rule lists them
+            return fakes[order], reals[order]
+        return dist.argmin(dim=0), torch.arange(real.shape[0], device=fake.device)
+
+
 def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = False,
-                     match: str = "nearest") -> torch.Tensor:
+                     match: str = "nearest", pairs: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
     """IMLE-style coverage (Li & Malik 2018; beside a GAN, Yu et al. 2020's Inclusive GAN): real clips pull
     fake clips (mean L1) towards themselves. A GAN alone lets all samples sit in the mode D lets pass; here
     every layout in the batch has a sample heading for it.
@@ -116,23 +132,30 @@ def coverage_penalty(fake: torch.Tensor, real: torch.Tensor, grey_only: bool = F
     samples, docs/learning.md). ``grey_only`` pulls only on pixels grey in both clips, leaving coloured
     ones (agents, lights) to D; the match is still made on all pixels. Pulls on each clip's mean over
     time and on hue-free pixels were tried and dropped: the first buys motion with blobs that flicker
-    on and off, the second did not make the agents any crisper (docs/learning.md, session 24)."""
-    if match not in COVERAGE_MATCHES:
-        raise VgtrajError(f"coverage match must be one of {COVERAGE_MATCHES}, got {match!r}")
+    on and off, the second did not make the agents any crisper (docs/learning.md, session 24). ``pairs``:
+    ``coverage_pairs``' answer, where the caller already has it."""
     real = real.detach()
-    with torch.no_grad():  # the choice needs no gradient, and all pairs at once would hold B² clips in the graph
-        dist = torch.cdist(fake.flatten(1).float(), real.flatten(1).float(), p=1)
-        if match == "assignment":
-            from scipy.optimize import linear_sum_assignment
-
-            fakes, reals = (torch.as_tensor(i, device=fake.device) for i in linear_sum_assignment(dist.cpu().numpy()))
-            order = reals.argsort()  # pairs in real-clip order, as the nearest rule lists them
-            fakes, reals = fakes[order], reals[order]
-        else:
-            fakes, reals = dist.argmin(dim=0), torch.arange(real.shape[0], device=fake.device)
+    fakes, reals = pairs if pairs is not None else coverage_pairs(fake, real, match)
     picked, target = fake[fakes], real[reals]
     pull = (picked - target).abs()
     return (_grey_weight(picked) * _grey_weight(target) * pull).mean() if grey_only else pull.mean()
+
+
+def category_pull_penalty(log_categories: torch.Tensor, real: torch.Tensor, head,
+                          pairs: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+    """Cross-entropy of the layered head's per-pixel categories [B, 7, T, H, W] against those of the real
+    clip each fake is paired with (``coverage_pairs``; ``head.categories`` reads the real pixels).
+
+    Why beside the L1 pull: where the head's softmax has settled on a wrong layer, the L1 of the frame
+    has almost no gradient on the logits (it goes through p·(1 - p)), while the cross-entropy's is p - y
+    at any p. A small weight leaves the rest to L1 and D (against coverage 100 it holds an agent haze
+    below about 0.003 × weight of a pixel where L1's median says none) and pulls a stuck pixel out:
+    on the demo's seed 0 the ego's box settled in agent and signal colours (docs/learning.md,
+    session 28)."""
+    fakes, reals = pairs
+    with torch.no_grad():
+        target = head.categories(real[reals].detach().float())
+    return F.nll_loss(log_categories[fakes].float(), target)
 
 
 def sample_variation_rank(x: torch.Tensor) -> float:
@@ -197,6 +220,9 @@ class VideoGAN(L.LightningModule):
         coverage_end: the coverage weight at ``trainer.max_steps``, reached linearly from ``coverage`` (None:
             the weight stays ``coverage``): the pull lays out the scenes early and leaves more of the end of
             the run to D.
+        category_pull: weight of ``category_pull_penalty`` in G's loss (0 = off; needs ``generator.head``
+            layered): each fake's pixel categories pulled by cross-entropy towards those of the real clip
+            the coverage match pairs it with, so no pixel stays stuck in a saturated wrong layer.
         seed: randomness of noise, crops and augmentation.
     """
 
@@ -209,7 +235,7 @@ class VideoGAN(L.LightningModule):
                  mode_seeking: float = 0.0, mode_seeking_pool: int = 1, d_steps: int = 1,
                  lookahead_k: int = 0, lookahead_alpha: float = 0.5, agent_negatives: float = 0.0,
                  agent_negative_specks: int = 0, coverage: float = 0.0, coverage_grey: bool = False,
-                 coverage_match: str = "nearest", coverage_end: float | None = None):
+                 coverage_match: str = "nearest", coverage_end: float | None = None, category_pull: float = 0.0):
         super().__init__()
         from vgtraj.models import AugmentConfig
 
@@ -226,6 +252,11 @@ class VideoGAN(L.LightningModule):
             raise VgtrajError(f"model.coverage and coverage_end must be >= 0, got {coverage} and {coverage_end}")
         if coverage_match not in COVERAGE_MATCHES:
             raise VgtrajError(f"model.coverage_match must be one of {COVERAGE_MATCHES}, got {coverage_match!r}")
+        if category_pull < 0:
+            raise VgtrajError(f"model.category_pull must be >= 0, got {category_pull}")
+        if category_pull > 0 and (generator or {}).get("head") != "layered":
+            raise VgtrajError("model.category_pull reads the layered head's categories: set "
+                              "model.generator.head layered, or model.category_pull 0")
         if gen_frames < train_frames:
             raise VgtrajError(f"model.gen_frames ({gen_frames}) must be >= train_frames ({train_frames})")
         self.save_hyperparameters()
@@ -289,16 +320,21 @@ class VideoGAN(L.LightningModule):
 
         return augment_video(blur_video(video, self.blur_now()), self.augment_cfg, generator=gen)
 
-    def _fake(self, batch: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _fake(self, batch: int, gen: torch.Generator, categories: bool = False):
         """(G's clips [B,3,train_frames,H,W], their noise, the whole ``gen_frames`` clips they are random
-        windows of)."""
+        windows of, and with ``categories`` the windows' category log-probabilities [B,7,train_frames,H,W],
+        else None)."""
         h = self.hparams
         z = self.G.make_noise(batch, h.gen_frames, generator=gen, device=self.device)
-        video = self.G(z)
+        video, log_categories = self.G(z, categories=True) if categories else (self.G(z), None)
         if h.gen_frames == h.train_frames:
-            return video, z, video
+            return video, z, video, log_categories
         starts = torch.randint(0, h.gen_frames - h.train_frames + 1, (batch,), generator=gen, device=gen.device)
-        return torch.stack([v[:, s:s + h.train_frames] for v, s in zip(video, starts.tolist())]), z, video
+
+        def windows(x: torch.Tensor) -> torch.Tensor:
+            return torch.stack([v[:, s:s + h.train_frames] for v, s in zip(x, starts.tolist())])
+
+        return windows(video), z, video, None if log_categories is None else windows(log_categories)
 
     @contextlib.contextmanager
     def _buffers_put_back(self):
@@ -412,7 +448,7 @@ class VideoGAN(L.LightningModule):
                 with torch.no_grad():
                     extra = self._fake(b, gen)[0]
                 self._d_step(extra, real, gen, opt_d, negatives)
-        fake, z, whole = self._fake(b, gen)
+        fake, z, whole, log_categories = self._fake(b, gen, categories=h.category_pull > 0)
         with self.toggled_optimizer(opt_d):
             loss_d, logits_real, logits_fake, logits_negative = self._d_step(fake.detach(), real, gen, opt_d,
                                                                              negatives)
@@ -424,10 +460,15 @@ class VideoGAN(L.LightningModule):
             if h.mode_seeking > 0 and b >= 2:
                 loss_g = loss_g + h.mode_seeking * mode_seeking_penalty(fake, z, h.mode_seeking_pool)
             coverage_weight = self.coverage_weight(iteration)
-            coverage = (coverage_penalty(fake, real, h.coverage_grey, h.coverage_match)
-                        if max(h.coverage, h.coverage_end or 0.0) > 0 else None)
+            pulls = max(h.coverage, h.coverage_end or 0.0) > 0
+            pairs = coverage_pairs(fake, real, h.coverage_match) if pulls or h.category_pull > 0 else None
+            coverage = coverage_penalty(fake, real, h.coverage_grey, pairs=pairs) if pulls else None
             if coverage is not None:
                 loss_g = loss_g + coverage_weight * coverage
+            categories = (category_pull_penalty(log_categories, real, self.G.layered, pairs)
+                          if h.category_pull > 0 else None)
+            if categories is not None:
+                loss_g = loss_g + h.category_pull * categories
             opt_g.zero_grad(set_to_none=True)
             self.manual_backward(loss_g)
             opt_g.step()
@@ -453,6 +494,8 @@ class VideoGAN(L.LightningModule):
         if coverage is not None:
             metrics["loss/coverage"] = coverage.detach()
             metrics["loss/coverage_weight"] = coverage_weight
+        if categories is not None:
+            metrics["loss/categories"] = categories.detach()
         self.log_dict(metrics, prog_bar=False, on_step=True, on_epoch=False)
         self.log("data/skipped_clips", float(self.skipped_clips), on_step=True, on_epoch=False,
                  reduce_fx="sum", sync_dist=True)
