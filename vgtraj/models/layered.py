@@ -21,17 +21,21 @@ weight by about its learning rate (2e-4) per step and a layer had to move its lo
 bias of 4. So every channel is G's conv output times ``gain`` (G divides their initial weights by it,
 so the first frames are the same and the head learns ``gain`` times as fast).
 
-Measured (the demo preset with ``head: layered``, 750 iterations, read as the final report reads it;
-docs/learning.md, session 28): with seed 1 the best demo run yet (agents 1.17× the real count per frame,
-detected agents 3.24 m² against the RGB head's 1.44-2.16, mean JSD 0.370); with seed 0 the ego vanished
-(present in 1 % of frames), G painting it in a mix of agent and signal colours. An option, then, not
-the demo's head: it opens the way to the renderer's own colours, and one seed in three still fails.
+Measured (the demo preset, 750 iterations, read as the final report reads it; docs/learning.md,
+sessions 28 and 29): alone, with seed 1 the best demo run of session 28 (agents 1.17× the real count per
+frame, detected agents 3.24 m² against the RGB head's 1.44-2.16, mean JSD 0.370), while with seed 0 the
+ego vanished (present in 1 % of frames), the centre box stuck in a mix of agent and signal layers where
+the softmax leaves L1 and D almost no gradient. With the category pull (``model.category_pull``: a
+cross-entropy of ``log_categories`` against the paired real clip's ``categories``) the ego is in every
+frame of seeds 0/1/2 and each seed reads a lower mean JSD than the RGB head (0.426 / 0.400 / 0.393
+against 0.476 / 0.414 / 0.447): the demo's head since session 29.
 
 ``hard`` shows D and the detector each pixel's most likely ground, layer and signal (crisp edges, as
 the renderer draws them) and passes the gradient through the softmax (straight through). On the demo it
 drew crisp agent-coloured specks and thin lines, 0.68× the real agents per frame (session 28, with the
-grey ground): D sees nothing of a layer until it wins a pixel. Everything is per frame and per pixel
-neighbourhood, so chunked synthesis stays exact.
+grey ground), and with the category pull a speckled road whose spread of specks games the distance
+JSDs (mean JSD 0.279, session 29). Everything is per frame and per pixel neighbourhood, so chunked
+synthesis stays exact.
 """
 
 from __future__ import annotations
