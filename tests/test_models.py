@@ -8,6 +8,7 @@ import torch.nn.functional as F
 
 from vgtraj.errors import VgtrajError
 from vgtraj.models import Discriminator, Generator, count_params, spatial_plan
+from vgtraj.models.generator import uint8_to_pixels
 from vgtraj.models.layered import LayeredFrames, band_to_rgb
 from vgtraj.models.noise import LocalNoise, TemporalNoise
 from vgtraj.raster.colors import HUE_RANGE_DEG, SAT_RANGE, VAL_RANGE
@@ -331,7 +332,7 @@ def test_layered_head_paints_palette_ground_flat_band_agents_and_palette_signals
     raw = band_to_rgb(out[:, 6:9])[:, :, :, 6:14, 4:7]
     spread = lambda v: v.flatten(3).std(dim=3).mean()  # noqa: E731  colour spread within each frame's box
     assert spread(box) < 0.25 * spread(raw)
-    colours = {k: torch.tensor(v, dtype=torch.float32) / 127.5 - 1 for k, v in DEFAULT_PALETTE.items()}
+    colours = {k: uint8_to_pixels(torch.tensor(v)) for k, v in DEFAULT_PALETTE.items()}
     tol = dict(atol=1e-6 if hard else 0.05, rtol=0)
     at = lambda rows, cols: frames[:, :, :, rows, cols].permute(0, 2, 3, 4, 1)  # noqa: E731  [..., RGB]
     torch.testing.assert_close(at(slice(1, 4), slice(8, 11)), colours["yellow"].expand(2, 3, 3, 3, 3), **tol)

@@ -177,6 +177,7 @@ def test_generator_options_from_the_command_line_reach_G_typed(tmp_path):
 def test_layered_head_takes_its_colours_from_the_raster_palette():
     """A checkpoint of a run whose raster palette moved the lane and signal colours rebuilds a layered G
     that paints those, not the default palette's."""
+    from vgtraj.models.generator import uint8_to_pixels
     from vgtraj.training.module import build_generator
 
     palette = {"lane": [180, 180, 180], "red": [200, 0, 0], "yellow": [250, 250, 0], "green": [0, 128, 0]}
@@ -184,7 +185,7 @@ def test_layered_head_takes_its_colours_from_the_raster_palette():
                "generator": {"head": "layered", "filters_per_channel": 8, "w_dim": 32, "min_period": 4,
                              "max_period": 32}}
     G = build_generator(hparams)
-    pixels = lambda keys, pal: torch.tensor([pal[k] for k in keys], dtype=torch.float32) / 127.5 - 1  # noqa: E731
+    pixels = lambda keys, pal: uint8_to_pixels(torch.tensor([pal[k] for k in keys]))  # noqa: E731
     torch.testing.assert_close(G.layered.signal_colours, pixels(("red", "yellow", "green"), palette))
     torch.testing.assert_close(G.layered.ground_colours,
                                pixels(("background", "lane", "ego"), {**DEFAULT_PALETTE, **palette}))
