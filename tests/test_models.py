@@ -120,13 +120,16 @@ def test_generation_deterministic_per_seed_and_different_across_seeds():
 
 
 @pytest.mark.parametrize("synthesis,local,head", [("modulated", 0, "rgb"), ("batchnorm", 0, "rgb"),
-                                                 ("batchnorm", 3, "rgb"), ("batchnorm", 0, "layered")])
+                                                 ("batchnorm", 3, "rgb"), ("batchnorm", 0, "hard"),
+                                                 ("batchnorm", 0, "argmax")])
 @pytest.mark.parametrize("chunk", [32, 50, 1000])
 def test_chunked_synthesis_equals_one_pass(chunk, synthesis, local, head):
-    G = tiny_generator(synthesis=synthesis, local_noise=local, head=head, head_hard=head == "layered")
+    """Chunks are G(z) cut in time; under ``head_decode argmax`` they are G(z, decode=True)."""
+    layered = dict(head="layered", head_hard=head == "hard", head_decode="argmax" if head == "argmax" else "soft")
+    G = tiny_generator(synthesis=synthesis, local_noise=local, **(layered if head != "rgb" else {}))
     z = noise(G, 2, 90, 5)
     with torch.no_grad():
-        full = G(z)
+        full = G(z, decode=head == "argmax")
         pieces = list(G.synthesize_chunks(z, chunk_frames=chunk))
     assert len(pieces) == -(-90 // max(32, chunk // 32 * 32))
     torch.testing.assert_close(torch.cat(pieces, dim=2), full, atol=1e-5, rtol=0)
@@ -401,6 +404,32 @@ def test_layered_head_reads_back_the_categories_it_draws():
     assert (read[:, :, 16:19, 4:7] == at("ego")).all() and (read[:, :, :, 0:2] == at("lane")).all()
     assert (read[:, :, 15:20, 8:12] == at("background")).all()
     assert torch.equal(head.categories(head(out) + 0.015), read)  # a rounding off a palette colour is still it
+
+
+def test_argmax_decoding_paints_the_samples_crisp_and_leaves_the_training_forward_soft():
+    """``decode`` is the hard head for one call; under ``head_decode argmax`` the samples
+    (``synthesize_chunks``) are decoded while G(z), what D and the pulls see, is the soft blend of a
+    ``head_decode soft`` generator with the same weights; the option asks for the layered head."""
+    out = _layered_input(agent_logit=4.5)
+    soft_head = LayeredFrames(sigma=1.5, gain=1.0)
+    assert torch.equal(soft_head(out, decode=True), LayeredFrames(sigma=1.5, hard=True, gain=1.0)(out))
+    assert (soft_head(out, decode=True) - soft_head(out)).abs().amax() > 0.1
+    soft, decoding = (tiny_generator(head="layered", head_decode=d, seed=2) for d in ("soft", "argmax"))
+    z = noise(soft, 2, 8, 3)
+    with torch.no_grad():
+        sample = torch.cat(list(decoding.synthesize_chunks(z)), dim=2)
+        assert torch.equal(decoding(z), soft(z)) and torch.equal(sample, soft(z, decode=True))
+        assert torch.equal(torch.cat(list(soft.synthesize_chunks(z)), dim=2), soft(z))
+        assert (sample - soft(z)).abs().amax() > 0.01
+    read = soft.layered.categories(sample)  # every decoded pixel is a palette colour or an agent's
+    palette = torch.cat([soft.layered.ground_colours, soft.layered.signal_colours])
+    flat = sample.movedim(1, -1)[read != 3]
+    assert ((flat[:, None] - palette).abs().amax(-1).amin(-1) < 1e-6).all()
+    for bad in (dict(head_decode="argmax"), dict(head="layered", head_decode="mode")):
+        with pytest.raises(VgtrajError, match="head_decode"):
+            tiny_generator(**bad)
+    with pytest.raises(VgtrajError, match="head layered"):
+        tiny_generator()(z, decode=True)
 
 
 def test_generator_gives_categories_only_with_the_layered_head():

@@ -180,7 +180,10 @@ class Generator(nn.Module):
     maps of noise smoothed over ``local_noise_sigma`` frames enter temporal block ``local_noise_block``
     (module docstring); G's noise then has ``z_channels`` channels, ``noise_channels`` of them temporal.
     ``head="layered"`` draws frames through ``LayeredFrames(head_sigma, head_hard, head_colours, head_gain,
-    head_ground_bias)``.
+    head_ground_bias)``; ``head_decode="argmax"`` has ``synthesize_chunks`` (every sample: generation,
+    training previews, scene evaluation) paint each pixel in its most likely ground, layer and signal, as
+    the renderer draws one layer per pixel, while the training forward that D and the pulls see stays
+    the soft blend (``head_hard`` makes that one crisp too).
     """
 
     def __init__(self, height: int = 96, width: int = 54, width_mult: float = 1.0, noise_channels: int = 8,
@@ -194,7 +197,7 @@ class Generator(nn.Module):
                  output_clamp: bool = False, norm: str = "batch", local_noise: int = 0,
                  local_noise_block: int = 4, local_noise_sigma: float = 16.0, head: str = "rgb",
                  head_sigma: float = 1.5, head_hard: bool = False, head_colours: dict | None = None,
-                 head_gain: float = 8.0, head_ground_bias: float = 4.0):
+                 head_gain: float = 8.0, head_ground_bias: float = 4.0, head_decode: str = "soft"):
         super().__init__()
         if synthesis not in ("modulated", "batchnorm"):
             raise VgtrajError(f"generator synthesis must be 'modulated' or 'batchnorm', got {synthesis!r}")
@@ -206,6 +209,10 @@ class Generator(nn.Module):
             raise VgtrajError(f"generator head must be 'rgb' or 'layered', got {head!r}")
         self.layered = (LayeredFrames(head_sigma, head_hard, head_colours, head_gain, head_ground_bias)
                         if head == "layered" else None)
+        if head_decode not in ("soft", "argmax") or (head_decode == "argmax" and self.layered is None):
+            raise VgtrajError(f"generator head_decode must be 'soft' or 'argmax' (argmax needs head layered), "
+                              f"got {head_decode!r} with head {head!r}")
+        self.decode_samples = head_decode == "argmax"
         out_channels = 3 if self.layered is None else LAYERED_CHANNELS
         self.output_clamp = output_clamp
         if height < 1 or width < 1:
@@ -336,12 +343,15 @@ class Generator(nn.Module):
         return ws, wr
 
     def _synthesize(self, ws: list[torch.Tensor], wr: list[Range], start: int, num_frames: int,
-                    z: torch.Tensor, categories: bool = False):
+                    z: torch.Tensor, categories: bool = False, decode: bool = False):
         """Frames [start, start+T) from a w pyramid and G's noise ``z`` (whose local channels, if any, feed
         the local maps; noise index = frame + ``_pad_left``); ``start`` must be a multiple of the temporal
-        stride. With ``categories``, (frames, the layered head's ``log_categories``)."""
+        stride. With ``categories``, (frames, the layered head's ``log_categories``); with ``decode``, the
+        layered head paints each pixel in its most likely layer."""
         if categories and self.layered is None:
             raise VgtrajError("pixel categories come from the layered head: set generator.head layered")
+        if decode and self.layered is None:
+            raise VgtrajError("decoded frames come from the layered head: set generator.head layered")
         blocks = [(lo + start, hi + start) for lo, hi in block_ranges(num_frames, self.levels)]
 
         def w_at(j: int, lo: int, hi: int) -> torch.Tensor:
@@ -380,29 +390,32 @@ class Generator(nn.Module):
             rgb = self.to_rgb(x, w_frames) * self.rgb_gain + self.rgb_offset.to(x.dtype)[None, :, None, None, None]
         out = rgb
         if self.layered is not None:
-            rgb = self.layered(out)
+            rgb = self.layered(out, decode)
         if self.output_clamp:  # [-1, 1] forward, identity backward (straight through)
             rgb = rgb + (rgb.clamp(-1.0, 1.0) - rgb).detach()
         return (rgb, self.layered.log_categories(out)) if categories else rgb
 
-    def forward(self, z: torch.Tensor, categories: bool = False):
+    def forward(self, z: torch.Tensor, categories: bool = False, decode: bool = False):
         """z [B, z_channels, T + num_extra_noise_frames] → video [B, 3, T, H, W]; with ``categories`` (the
-        layered head only), (video, each pixel's category log-probabilities [B, 7, T, H, W])."""
+        layered head only), (video, each pixel's category log-probabilities [B, 7, T, H, W]); with
+        ``decode`` (layered only), the video as ``synthesize_chunks`` draws samples under ``head_decode
+        argmax``."""
         num_frames = self.num_frames_for(z)
         ws, wr = self._w_pyramid(z, num_frames)
-        return self._synthesize(ws, wr, 0, num_frames, z, categories)
+        return self._synthesize(ws, wr, 0, num_frames, z, categories, decode)
 
     def synthesize_chunks(self, z: torch.Tensor, chunk_frames: int = 256) -> Iterator[torch.Tensor]:
         """G(z) in pieces of ≈chunk_frames (rounded to the temporal stride), memory bounded by the chunk.
 
         The w pyramid (w_dim floats per frame) is computed once; each chunk recomputes only the
-        synthesis over its own receptive field, so the concatenation equals G(z).
+        synthesis over its own receptive field, so the concatenation equals G(z), or under ``head_decode
+        argmax`` G(z, decode=True): the samples, where training's forward stays soft.
         """
         num_frames = self.num_frames_for(z)
         ws, wr = self._w_pyramid(z, num_frames)
         step = max(self.temporal_stride, chunk_frames // self.temporal_stride * self.temporal_stride)
         for start in range(0, num_frames, step):
-            yield self._synthesize(ws, wr, start, min(step, num_frames - start), z)
+            yield self._synthesize(ws, wr, start, min(step, num_frames - start), z, decode=self.decode_samples)
 
 
 def videos_to_uint8(video: torch.Tensor) -> torch.Tensor:

@@ -30,12 +30,23 @@ cross-entropy of ``log_categories`` against the paired real clip's ``categories`
 frame of seeds 0/1/2 and each seed reads a lower mean JSD than the RGB head (0.426 / 0.400 / 0.393
 against 0.476 / 0.414 / 0.447): the demo's head since session 29.
 
+Decoding the samples (``forward(out, decode=True)``; G's ``head_decode argmax``, session 30). Trained
+soft, an agent is a blob whose layer probability falls off towards its edges: drawn soft, the detector
+keeps only its flat middle (2.16-2.88 m² against the real 5.76) and cuts its fringe into unknown
+blobs. Painting each sample pixel in its most likely ground, layer and signal, as the renderer gives
+each pixel one layer, draws the same blobs as flat boxes near the real size (3.6-4.7 m²) with almost no
+unknown blobs (0.01-0.04 per frame, real 0.003), while training stays soft: D, the L1 pull and the
+category pull see the blend, and their gradients reach every logit. Decoding keeps only agents whose
+layer wins somewhere, so faint ones vanish: with the pull at 3, seed 0 kept 0.43× the real agents per
+frame; at 10, 0.79× (docs/learning.md, session 30).
+
 ``hard`` shows D and the detector each pixel's most likely ground, layer and signal (crisp edges, as
-the renderer draws them) and passes the gradient through the softmax (straight through). On the demo it
-drew crisp agent-coloured specks and thin lines, 0.68× the real agents per frame (session 28, with the
-grey ground), and with the category pull a speckled road whose spread of specks games the distance
-JSDs (mean JSD 0.279, session 29). Everything is per frame and per pixel neighbourhood, so chunked
-synthesis stays exact.
+the renderer draws them) already in training and passes the gradient through the softmax (straight
+through). On the demo it drew crisp agent-coloured specks and thin lines, 0.68× the real agents per
+frame (session 28, with the grey ground), and with the category pull a speckled road whose spread of
+specks games the distance JSDs (mean JSD 0.279, session 29). Switched on for the last 250 of 750
+iterations (seed 0, pull 3) it shrank the agents to specks again (0.22× the real count, session 30).
+Everything is per frame and per pixel neighbourhood, so chunked synthesis stays exact.
 """
 
 from __future__ import annotations
@@ -148,13 +159,15 @@ class LayeredFrames(nn.Module):
         index = torch.where(index < len(GROUNDS), index, index + 1)  # the agent sits between ground and signals
         return torch.where(nearest <= PALETTE_TOLERANCE, index, torch.full_like(index, len(GROUNDS)))
 
-    def forward(self, out: torch.Tensor) -> torch.Tensor:
+    def forward(self, out: torch.Tensor, decode: bool = False) -> torch.Tensor:
+        """Frames from G's raw output; ``decode`` paints each pixel in its most likely ground, layer and
+        signal (as ``hard`` does) for this call only: G's samples, not its training forward."""
         ground = self._softmax(out, 0, BACKGROUND_BIAS)
         layer = self.layers(out)
         agent = layer[:, 1:2]
         colour = self._blur(agent * band_to_rgb(out[:, 6:9] * self.gain)) / (self._blur(agent) + 1e-4)
         signal = self._softmax(out, 9, 0.0)
-        if self.hard:
+        if self.hard or decode:
             layer, signal, ground = (_straight_through(p, 1) for p in (layer, signal, ground))
         return (layer[:, 0:1] * _paint(ground, self.ground_colours) + layer[:, 1:2] * colour
                 + layer[:, 2:3] * _paint(signal, self.signal_colours))
