@@ -13,13 +13,16 @@
 #   matched one-to-one to a real clip and pulled towards it by L1, so no sample drifts into junk;
 # - generator.local_noise 4: slowly varying noise maps on the 8x5 grid of block T4, so a cell can decide
 #   for itself whether an agent is there;
-# - generator.head layered with model.category_pull 3 (session 29): G paints each pixel from the
+# - generator.head layered with model.category_pull 10 (sessions 29-30): G paints each pixel from the
 #   palette's ground colours, one flat colour of the agent band or a signal colour, and a cross-entropy
-#   pull on those categories keeps a pixel from sticking in a wrong layer. Over seeds 0/1/2: mean JSD
-#   0.426 / 0.400 / 0.393 against the RGB head's 0.476 / 0.414 / 0.447, the ego in every frame (RGB
-#   0.93-0.96), lanes 0.98x / 0.89x / 0.94x of the real share, agents 0.89x / 1.54x / 1.31x per frame,
-#   detected agents 2.16 / 2.88 / 2.88 m^2 (RGB 1.44-2.16, real 5.76): flat-coloured blobs ahead of and
-#   behind the ego, not yet crisp boxes.
+#   pull on those categories keeps a pixel from sticking in a wrong layer (without it one seed in three
+#   lost the ego);
+# - generator.head_decode argmax (session 30): every sample (generation, previews, scene evaluation)
+#   paints each pixel in its most likely layer, as the renderer does, while training stays soft. Over
+#   seeds 0/1/2: agents 0.79x / 0.74x / 0.65x the real count per frame as boxes of 3.6 / 4.3 / 5.0 m^2
+#   (real 5.76; drawn soft 2.5-3.2), lanes 0.98x, the ego in every frame, 0.00-0.01 unknown blobs per
+#   frame (soft 0.18-0.27), mean JSD 0.332 / 0.344 / 0.352 (soft 0.406 / 0.404 / 0.400). With the pull
+#   at 3 the decoded seed 0 kept only 0.43x the real agents.
 # Watch runs/demo/train/samples/iter-*.gif (real clips on top, G_ema below) and runs/demo/train/report.html
 # (learning curves of the structural read and the nine JSDs, redrawn at every scene evaluation).
 #   vgtraj train --config demo --data.shards runs/demo/shards
@@ -45,10 +48,11 @@ model:
   coverage: 100
   coverage_match: assignment
   coverage_end: 30
-  category_pull: 3
+  category_pull: 10
   generator: {filters_per_channel: 16, w_dim: 128, min_period: [8, 16], max_period: [64, 128],
               frame_channels: [128, 128, 128, 128], rgb_gain: 1.0,
-              synthesis: batchnorm, output_clamp: true, local_noise: 4, head: layered}
+              synthesis: batchnorm, output_clamp: true, local_noise: 4, head: layered,
+              head_decode: argmax}
   discriminator: {rgb_channels: 128, square: false, mbstd_group: 4, epilogue_channels: 512, dense_channels: 512,
                   epilogue_layers: 2}
   augment: {color: false, translation: 0.0, cutout: 0.0, time_stretch: false}
