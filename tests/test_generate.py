@@ -77,3 +77,41 @@ def test_bench_generate_reports_json(ckpt, capsys):
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["frames"] == 16 and out["device"] == "cpu" and out["ms_per_clip"] > 0
     assert out["params"] > 0 and len(out["ms_per_clip_runs"]) == 2
+
+
+def test_decode_flag_chooses_how_a_layered_checkpoint_paints_its_samples(ckpt, tmp_path, capsys):
+    """``--decode`` overrides the checkpoint's ``generator.head_decode``: the default and ``soft`` give
+    the same clips, ``argmax`` paints every pixel in one layer (only palette colours outside the agents),
+    and an RGB-head checkpoint says that argmax needs the layered head."""
+    from vgtraj.models.generator import uint8_to_videos
+    from vgtraj.training.module import build_generator
+
+    saved = torch.load(ckpt, map_location="cpu", weights_only=True)
+    saved["hyper_parameters"]["generator"] = {**saved["hyper_parameters"]["generator"], "head": "layered"}
+    torch.manual_seed(0)
+    layered = build_generator(saved["hyper_parameters"])
+    with torch.no_grad():  # let the agent layer win about half the pixels, as a trained head's does in places
+        layered.to_rgb.weight[4] *= 200
+        layered.to_rgb.bias[4] += 2.0
+    saved["state_dict"] = {**{k: v for k, v in saved["state_dict"].items() if not k.startswith("G_ema.")},
+                           **{f"G_ema.{k}": v for k, v in layered.state_dict().items()}}
+    path = tmp_path / "layered.ckpt"
+    torch.save(saved, path)
+    clips = {}
+    for decode in (None, "soft", "argmax"):
+        out = tmp_path / f"g_{decode}"
+        flag = ["--decode", decode] if decode else []
+        assert main(["generate", "--ckpt", str(path), "--num", "2", "--seconds", "0.8", "--out", str(out),
+                     "--device", "cpu", *flag]) == 0
+        clips[decode] = np.stack(list(frames_of(out).values()))
+    assert np.array_equal(clips[None], clips["soft"]) and not np.array_equal(clips["soft"], clips["argmax"])
+    video = uint8_to_videos(clips["argmax"])
+    read = layered.layered.categories(video)
+    agent = read == 3
+    assert agent.any() and (~agent).any()  # both agents and ground drawn
+    palette = torch.cat([layered.layered.ground_colours, layered.layered.signal_colours])
+    ground = video.movedim(1, -1)[~agent]
+    assert ((ground[:, None] - palette).abs().amax(-1).amin(-1) < 0.6 / 127.5).all()  # one uint8 rounding
+    assert main(["generate", "--ckpt", str(ckpt), "--num", "1", "--seconds", "0.8", "--out", str(tmp_path / "r"),
+                 "--decode", "argmax"]) == 2
+    assert "needs a generator with the layered head" in capsys.readouterr().err

@@ -34,6 +34,9 @@ def register(commands, bench) -> None:
         help="length of each generated clip in seconds (default 15, the paper's clip length)",
     )
     p.add_argument("--seed", type=int, default=0, help="generation seed (default 0)")
+    p.add_argument("--decode", choices=("soft", "argmax"), default=None,
+                   help="with --ckpt and a layered head: paint the samples soft or in each pixel's most "
+                        "likely layer (default: the checkpoint's generator.head_decode)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument(
         "--config", default=None, help="evaluation config with fixed bins (default conf/eval/default.yaml)"
@@ -107,6 +110,7 @@ def _eval(args) -> int:
         num=args.num,
         seconds=args.seconds,
         seed=args.seed,
+        decode=args.decode,
         config_path=args.config,
         wandb_mode=args.wandb,
         progress=not args.no_progress and sys.stderr.isatty(),

@@ -126,8 +126,10 @@ def side_structure(side: Side, reference: dict | None = None) -> dict | None:
                             reference=reference)
 
 
-def generate_clips(ckpt: str, num: int, seconds: float | None, seed: int, out_dir: Path) -> list[str]:
-    """Generate ``num`` clips from a checkpoint into ``out_dir`` with the training stage's generator."""
+def generate_clips(ckpt: str, num: int, seconds: float | None, seed: int, out_dir: Path,
+                   decode: str | None = None) -> list[str]:
+    """Generate ``num`` clips from a checkpoint into ``out_dir`` with the training stage's generator
+    (``decode``: the layered head's painting, None for the checkpoint's own)."""
     try:
         from vgtraj.training.generate import generate_shards
     except ModuleNotFoundError:
@@ -140,7 +142,7 @@ def generate_clips(ckpt: str, num: int, seconds: float | None, seed: int, out_di
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}."))
     try:  # a fresh folder, swapped in when complete: a rerun replaces the clips of the last run
-        generate_shards(ckpt=ckpt, num=num, seconds=seconds or 15.0, out=str(tmp), seed=seed)
+        generate_shards(ckpt=ckpt, num=num, seconds=seconds or 15.0, out=str(tmp), seed=seed, decode=decode)
         if out_dir.exists():
             shutil.rmtree(out_dir)
         tmp.rename(out_dir)
@@ -250,6 +252,7 @@ def evaluate(
     num: int = 16,
     seconds: float | None = None,
     seed: int = 0,
+    decode: str | None = None,
     config_path: str | None = None,
     wandb_mode: str | None = None,
     progress: bool = True,
@@ -265,7 +268,8 @@ def evaluate(
     under ``out`` and logs to W&B (``wandb_run`` if given, else a run of its own; mode from
     ``wandb_mode``, else $WANDB_MODE, default offline). ``compare_to``: another run's metrics.json,
     reported as differences; refused when its evaluation config hash or feature version differs,
-    unless ``allow_mismatch``. Returns the metrics object.
+    unless ``allow_mismatch``. ``decode``: with ``ckpt``, the layered head's painting of the samples
+    (None: the checkpoint's own). Returns the metrics object.
     """
     from vgtraj.fileio import atomic_write
     from vgtraj.report.html import write_report
@@ -280,7 +284,7 @@ def evaluate(
     baseline = _load_baseline(compare_to, config, allow_mismatch) if compare_to else None
     real_side = load_side(real, "real", params, progress=progress)
     if ckpt is not None:
-        generated = generate_clips(ckpt, num, seconds, seed, out / "generated")
+        generated = generate_clips(ckpt, num, seconds, seed, out / "generated", decode)
     gen_side = load_side(generated, "generated", params, progress=progress)
 
     result, pdfs = score(real_side, gen_side, config)
@@ -291,6 +295,7 @@ def evaluate(
         "real": real_side.sources,
         "generated": gen_side.sources,
         "ckpt": ckpt,
+        "decode": decode,
         "config": str(config_path or "conf/eval/default.yaml"),
     }
     figures = eval_figures(pdfs, config, result, out)

@@ -23,6 +23,9 @@ def register(commands, bench) -> None:
     gen.add_argument("--batch", type=int, default=8, help="clips generated together")
     gen.add_argument("--per-shard", type=int, default=64, help="clips per shard file")
     gen.add_argument("--chunk-frames", type=int, default=256, help="frames synthesised per piece (bounds memory)")
+    gen.add_argument("--decode", choices=("soft", "argmax"), default=None,
+                     help="layered head: paint the clips soft or in each pixel's most likely layer (default: "
+                          "the checkpoint's generator.head_decode)")
     _device_args(gen)
     gen.set_defaults(func=_generate)
 
@@ -207,7 +210,7 @@ def _generate(args) -> int:
 
     paths = generate_shards(args.ckpt, args.num, args.seconds, args.out, seed=args.seed, batch=args.batch,
                             per_shard=args.per_shard, device=args.device, chunk_frames=args.chunk_frames,
-                            precision=args.precision)
+                            precision=args.precision, decode=args.decode)
     print(f"wrote {args.num} clips of {args.seconds:g} s to {len(paths)} shard(s) in {args.out}")
     return 0
 

@@ -71,11 +71,23 @@ def fitting_weights(path, ckpt: dict, prefix: str, build, what: str) -> dict:
     return state
 
 
-def generator_from_checkpoint(path, device: torch.device, ckpt: dict | None = None) -> tuple[torch.nn.Module, dict, dict]:
+def generator_from_checkpoint(path, device: torch.device, ckpt: dict | None = None,
+                              decode: str | None = None) -> tuple[torch.nn.Module, dict, dict]:
     """(G_ema in eval mode on ``device``, the model hyper-parameters, checkpoint info). ``ckpt``: the
-    file already read by :func:`load_checkpoint`, when the caller needs more of it."""
+    file already read by :func:`load_checkpoint`, when the caller needs more of it. ``decode`` ('soft'
+    or 'argmax'): how the layered head paints the samples, in place of the checkpoint's
+    ``generator.head_decode``."""
     ckpt = load_checkpoint(path) if ckpt is None else ckpt
     hparams = dict(ckpt["hyper_parameters"])
+    if decode is not None:
+        if decode not in ("soft", "argmax"):
+            raise VgtrajError(f"--decode must be soft or argmax, got {decode!r}")
+        generator = hparams.get("generator")
+        if isinstance(generator, dict) and generator.get("head") == "layered":
+            hparams["generator"] = {**generator, "head_decode": decode}
+        elif decode == "argmax":  # soft is what every other head draws anyway
+            raise VgtrajError(f"{path}: --decode argmax needs a generator with the layered head "
+                              f"(generator.head layered); this one has the RGB head")
     try:
         info = {"iteration": int(ckpt.get("global_step", 0)), "epoch": int(ckpt.get("epoch", 0))}
     except (TypeError, ValueError) as exc:
@@ -129,14 +141,15 @@ def clip_meta(hparams: dict, key: str, num_frames: int, seed: int, base_seed: in
 
 def generate_shards(ckpt: str, num: int, seconds: float, out: str, seed: int = 0, batch: int = 8,
                     per_shard: int = 64, device: str = "auto", chunk_frames: int = 256, precision: str = "32",
-                    progress: bool = True) -> list[str]:
-    """Write ``num`` clips of ``seconds`` each to ``out/gen-NNNNNN.tar``; returns the shard paths."""
+                    progress: bool = True, decode: str | None = None) -> list[str]:
+    """Write ``num`` clips of ``seconds`` each to ``out/gen-NNNNNN.tar``; returns the shard paths.
+    ``decode``: as :func:`generator_from_checkpoint`'s (None: the checkpoint's own)."""
     from tqdm import tqdm
 
     if num <= 0 or seconds <= 0 or batch <= 0 or per_shard <= 0:
         raise VgtrajError("--num, --seconds, --batch and --per-shard must be positive")
     dev = pick_device(device)
-    G, hparams, info = generator_from_checkpoint(ckpt, dev)
+    G, hparams, info = generator_from_checkpoint(ckpt, dev, decode=decode)
     fps = float((hparams.get("raster") or {}).get("fps", DEFAULT_RASTER["fps"]))
     num_frames = max(1, round(seconds * fps))
     out_dir = Path(out)
