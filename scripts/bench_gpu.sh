@@ -8,7 +8,9 @@
 #   scripts/bench_gpu.sh [OUT]            env: PRESET (conf/train/paper.yaml), DEVICE (cuda),
 #                                         WIDTH_MULT, CLIP_FRAMES, BATCH, RUNS (5), STEPS (10),
 #                                         LEARN_MINUTES (8; 0 skips both learning runs)
-# CPU check of the script itself: DEVICE=cpu WIDTH_MULT=0.03125 CLIP_FRAMES=16 BATCH=2 RUNS=1 STEPS=2 scripts/bench_gpu.sh
+# CPU check of the script itself (8 min): DEVICE=cpu WIDTH_MULT=0.03125 CLIP_FRAMES=16 BATCH=2 RUNS=1 STEPS=2 \
+#   LEARN_MINUTES=1 scripts/bench_gpu.sh   (WIDTH_MULT reaches the paper learning run too: at full width it
+#   needs more than 24 GiB of host memory)
 set -euo pipefail
 OUT=${1:-runs/bench_gpu}
 VG=${VG:-.venv/bin/vgtraj}
@@ -39,12 +41,27 @@ for precision in 32 bf16; do
     "${model[@]}" "${train[@]}" | tail -n 1 | tee -a "$OUT/train.jsonl"
 done
 
+# One learning run: its output to OUT/NAME.out and .log (stderr), its JSON line (stdout's last) to
+# learn.jsonl; a run that ends without one (killed, out of memory) is reported and the script goes on.
+learn() {
+  local name=$1 rc=0 last
+  shift
+  $VG bench learn --out "$OUT/$name" "$@" > "$OUT/$name.out" 2> "$OUT/$name.log" || rc=$?
+  last=$(tail -n 1 "$OUT/$name.out")
+  if .venv/bin/python -c 'import json, sys; json.loads(sys.argv[1])' "$last" 2>/dev/null; then
+    echo "$last" | tee -a "$OUT/learn.jsonl"
+  else
+    echo "learn $name: no result (exit status $rc; 137 is a kill, often out of memory); the end of $OUT/$name.log:" >&2
+    tail -c 600 "$OUT/$name.log" | tr '\r' '\n' | tail -n 5 >&2
+  fi
+}
 if [ "$LEARN_MINUTES" != 0 ]; then
   accel=(--trainer.accelerator "$([ "$DEVICE" = cpu ] && echo cpu || echo gpu)" --run.wandb false)
-  $VG bench learn --out "$OUT/learn_probe" --config probe --minutes 4 "${accel[@]}" \
-    | tail -n 1 | tee -a "$OUT/learn.jsonl" || true
-  $VG bench learn --out "$OUT/learn_paper" --config "$PRESET" --raster paper --clips 256 --samples 16 \
-    --minutes "$LEARN_MINUTES" --trainer.max_steps 100000 "${accel[@]}" | tail -n 1 | tee -a "$OUT/learn.jsonl" || true
+  learn learn_probe --config probe --minutes 4 "${accel[@]}"
+  width=()
+  [ -n "${WIDTH_MULT:-}" ] && width+=(--model.width_mult "$WIDTH_MULT")
+  learn learn_paper --config "$PRESET" --raster paper --clips 256 --samples 16 --minutes "$LEARN_MINUTES" \
+    --trainer.max_steps 100000 "${accel[@]}" "${width[@]}"
 fi
 
 .venv/bin/python - "$OUT" <<'PY'
