@@ -84,6 +84,7 @@ def test_decode_flag_chooses_how_a_layered_checkpoint_paints_its_samples(ckpt, t
     the same clips, ``argmax`` paints every pixel in one layer (only palette colours outside the agents),
     and an RGB-head checkpoint says that argmax needs the layered head."""
     from vgtraj.models.generator import uint8_to_videos
+    from vgtraj.models.layered import CATEGORIES
     from vgtraj.training.module import build_generator
 
     saved = torch.load(ckpt, map_location="cpu", weights_only=True)
@@ -107,7 +108,7 @@ def test_decode_flag_chooses_how_a_layered_checkpoint_paints_its_samples(ckpt, t
     assert np.array_equal(clips[None], clips["soft"]) and not np.array_equal(clips["soft"], clips["argmax"])
     video = uint8_to_videos(clips["argmax"])
     read = layered.layered.categories(video)
-    agent = read == 3
+    agent = read == CATEGORIES.index("agent")
     assert agent.any() and (~agent).any()  # both agents and ground drawn
     palette = torch.cat([layered.layered.ground_colours, layered.layered.signal_colours])
     ground = video.movedim(1, -1)[~agent]

@@ -9,7 +9,7 @@ import torch.nn.functional as F
 from vgtraj.errors import VgtrajError
 from vgtraj.models import Discriminator, Generator, count_params, spatial_plan
 from vgtraj.models.generator import uint8_to_pixels
-from vgtraj.models.layered import LayeredFrames, band_to_rgb
+from vgtraj.models.layered import CATEGORIES, LayeredFrames, band_to_rgb
 from vgtraj.models.noise import LocalNoise, TemporalNoise
 from vgtraj.raster.colors import HUE_RANGE_DEG, SAT_RANGE, VAL_RANGE
 from vgtraj.raster.config import DEFAULT_PALETTE
@@ -391,8 +391,6 @@ def test_layered_head_reads_back_the_categories_it_draws():
     """``categories`` of what the hard head paints is the argmax of ``log_categories``: the lane, the ego,
     the background, the agent box (a band colour, never a palette one) and the yellow disc; the soft
     probabilities over the seven categories sum to one."""
-    from vgtraj.models.layered import CATEGORIES
-
     head = LayeredFrames(sigma=1.5, hard=True, gain=1.0)
     out = _layered_input(agent_logit=20.0)
     log_p = head.log_categories(out)
@@ -423,7 +421,7 @@ def test_argmax_decoding_paints_the_samples_crisp_and_leaves_the_training_forwar
         assert (sample - soft(z)).abs().amax() > 0.01
     read = soft.layered.categories(sample)  # every decoded pixel is a palette colour or an agent's
     palette = torch.cat([soft.layered.ground_colours, soft.layered.signal_colours])
-    flat = sample.movedim(1, -1)[read != 3]
+    flat = sample.movedim(1, -1)[read != CATEGORIES.index("agent")]
     assert ((flat[:, None] - palette).abs().amax(-1).amin(-1) < 1e-6).all()
     for bad in (dict(head_decode="argmax"), dict(head="layered", head_decode="mode")):
         with pytest.raises(VgtrajError, match="head_decode"):

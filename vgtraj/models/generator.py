@@ -48,7 +48,7 @@ from torch import nn
 
 from vgtraj.errors import VgtrajError
 from vgtraj.models.layered import CHANNELS as LAYERED_CHANNELS
-from vgtraj.models.layered import LayeredFrames
+from vgtraj.models.layered import DECODES, LayeredFrames
 from vgtraj.models.layers import (
     LRELU_SLOPE,
     EqConv3d,
@@ -209,7 +209,7 @@ class Generator(nn.Module):
             raise VgtrajError(f"generator head must be 'rgb' or 'layered', got {head!r}")
         self.layered = (LayeredFrames(head_sigma, head_hard, head_colours, head_gain, head_ground_bias)
                         if head == "layered" else None)
-        if head_decode not in ("soft", "argmax") or (head_decode == "argmax" and self.layered is None):
+        if head_decode not in DECODES or (head_decode == "argmax" and self.layered is None):
             raise VgtrajError(f"generator head_decode must be 'soft' or 'argmax' (argmax needs head layered), "
                               f"got {head_decode!r} with head {head!r}")
         self.decode_samples = head_decode == "argmax"
@@ -348,10 +348,9 @@ class Generator(nn.Module):
         the local maps; noise index = frame + ``_pad_left``); ``start`` must be a multiple of the temporal
         stride. With ``categories``, (frames, the layered head's ``log_categories``); with ``decode``, the
         layered head paints each pixel in its most likely layer."""
-        if categories and self.layered is None:
-            raise VgtrajError("pixel categories come from the layered head: set generator.head layered")
-        if decode and self.layered is None:
-            raise VgtrajError("decoded frames come from the layered head: set generator.head layered")
+        if (categories or decode) and self.layered is None:
+            raise VgtrajError("pixel categories and decoded frames come from the layered head: set "
+                              "generator.head layered")
         blocks = [(lo + start, hi + start) for lo, hi in block_ranges(num_frames, self.levels)]
 
         def w_at(j: int, lo: int, hi: int) -> torch.Tensor:

@@ -32,10 +32,10 @@ against 0.476 / 0.414 / 0.447): the demo's head since session 29.
 
 Decoding the samples (``forward(out, decode=True)``; G's ``head_decode argmax``, session 30). Trained
 soft, an agent is a blob whose layer probability falls off towards its edges: drawn soft, the detector
-keeps only its flat middle (2.16-2.88 m² against the real 5.76) and cuts its fringe into unknown
+keeps only its flat middle (2.16-3.24 m² against the real 5.76) and cuts its fringe into unknown
 blobs. Painting each sample pixel in its most likely ground, layer and signal, as the renderer gives
-each pixel one layer, draws the same blobs as flat boxes near the real size (3.6-4.7 m²) with almost no
-unknown blobs (0.01-0.04 per frame, real 0.003), while training stays soft: D, the L1 pull and the
+each pixel one layer, draws the same blobs as flat boxes near the real size (3.6-5.0 m²) with almost no
+unknown blobs (0.00-0.04 per frame, real 0.003), while training stays soft: D, the L1 pull and the
 category pull see the blend, and their gradients reach every logit. Decoding keeps only agents whose
 layer wins somewhere, so faint ones vanish: with the pull at 3, seed 0 kept 0.43× the real agents per
 frame; at 10, 0.79× (docs/learning.md, session 30).
@@ -66,6 +66,7 @@ GROUNDS = ("background", "lane", "ego")
 SIGNALS = ("red", "yellow", "green")
 CATEGORIES = GROUNDS + ("agent",) + SIGNALS  # what a pixel of a rendered frame is: its log-probabilities' order
 PALETTE_TOLERANCE = 0.02  # in [-1, 1] pixels (2.5 uint8 levels): a real pixel this near a palette colour is it
+DECODES = ("soft", "argmax")  # how G's samples are painted (Generator's head_decode)
 BACKGROUND_BIAS = 4.0  # softmax(4, 0, 0): the ground starts 0.96 background, as most of a real frame is
 
 

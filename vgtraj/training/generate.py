@@ -19,6 +19,7 @@ import torch
 
 from vgtraj.errors import InputError, VgtrajError
 from vgtraj.models.generator import videos_to_uint8
+from vgtraj.models.layered import DECODES
 from vgtraj.shards import Clip, write_shard
 from vgtraj.training.datamodule import RASTER_KEYS
 from vgtraj.training.module import DEFAULT_RASTER, build_generator
@@ -80,8 +81,8 @@ def generator_from_checkpoint(path, device: torch.device, ckpt: dict | None = No
     ckpt = load_checkpoint(path) if ckpt is None else ckpt
     hparams = dict(ckpt["hyper_parameters"])
     if decode is not None:
-        if decode not in ("soft", "argmax"):
-            raise VgtrajError(f"--decode must be soft or argmax, got {decode!r}")
+        if decode not in DECODES:
+            raise VgtrajError(f"--decode must be one of {', '.join(DECODES)}, got {decode!r}")
         generator = hparams.get("generator")
         if isinstance(generator, dict) and generator.get("head") == "layered":
             hparams["generator"] = {**generator, "head_decode": decode}
